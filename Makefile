@@ -1,0 +1,26 @@
+# The two commands: `make demo` (the main job) and `make test` (the whole suite). Both set up first.
+VENV := .venv
+BIN := $(VENV)/bin
+export MUJOCO_GL ?= egl
+export PYOPENGL_PLATFORM ?= egl
+
+.PHONY: setup test lint demo bench clean
+
+setup:
+	@bash scripts/setup.sh
+
+lint: setup
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+test: lint
+	$(BIN)/python -m pytest
+
+demo: setup
+	$(BIN)/legs sim demo --scene kitchen --out demo_out
+
+bench: setup
+	$(BIN)/python -m pytest -m slow benchmarks
+
+clean:
+	rm -rf $(VENV) demo_out .pytest_cache .ruff_cache

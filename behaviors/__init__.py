@@ -1,0 +1,1 @@
+"""py_trees behaviours wrapping the skills, and mission trees."""

@@ -1,0 +1,1 @@
+"""Hardware layer: interfaces (Base, Torso, CameraRig), drivers, safety, and robot.yaml."""

@@ -1,0 +1,1 @@
+"""Mapping: tracking, GTSAM backend, Gaussian splat, language field, map persistence."""

@@ -1,0 +1,1 @@
+"""Navigation: occupancy from Gaussians, OMPL planning, standoff goals, path following, exploration."""

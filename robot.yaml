@@ -1,0 +1,86 @@
+# The single description of the robot. Validated at load (hardware/config.py); errors name file and key.
+# Units SI. Frames: base_link on the floor (x forward, z up); torso_lift_link moves up with the torso.
+# Camera extrinsics give the camera *body* frame (x forward, y left, z up) in its parent frame;
+# the OpenCV optical frame (x right, y down, z forward) is derived from it.
+robot:
+  name: fetch-legs
+
+cameras:
+  - name: front                # RealSense D455-like head camera
+    role: tracking             # tracking: drives visual odometry; mapping: feeds the splat only
+    model: realsense_d455
+    resolution: [848, 480]     # width, height (native)
+    intrinsics: {fx: 446.9, fy: 446.9, cx: 424.0, cy: 240.0}   # ~87 deg HFOV
+    distortion: [0.0, 0.0, 0.0, 0.0, 0.0]                      # k1 k2 p1 p2 k3 (plumb bob)
+    depth: {min_m: 0.4, max_m: 6.0}
+    parent: torso_lift_link
+    extrinsic: {xyz: [0.20, 0.0, 0.72], rpy: [0.0, 0.30, 0.0]}  # ~1.10 m up at torso 0, pitched down
+  - name: left                 # ZED 2-like, facing the robot's left
+    role: mapping
+    model: zed2
+    resolution: [1280, 720]
+    intrinsics: {fx: 448.1, fy: 448.1, cx: 640.0, cy: 360.0}   # ~110 deg HFOV
+    distortion: [0.0, 0.0, 0.0, 0.0, 0.0]
+    depth: {min_m: 0.3, max_m: 10.0}
+    parent: torso_lift_link
+    extrinsic: {xyz: [0.0, 0.17, 0.42], rpy: [0.0, 0.25, 1.5708]}
+  - name: right                # ZED 2-like, facing the robot's right
+    role: mapping
+    model: zed2
+    resolution: [1280, 720]
+    intrinsics: {fx: 448.1, fy: 448.1, cx: 640.0, cy: 360.0}
+    distortion: [0.0, 0.0, 0.0, 0.0, 0.0]
+    depth: {min_m: 0.3, max_m: 10.0}
+    parent: torso_lift_link
+    extrinsic: {xyz: [0.0, -0.17, 0.42], rpy: [0.0, 0.25, -1.5708]}
+
+base:                          # differential drive (Fetch values)
+  wheel_radius_m: 0.0605
+  track_width_m: 0.37476
+  footprint_radius_m: 0.30
+  max_linear_velocity: 1.0     # m/s
+  max_angular_velocity: 4.5    # rad/s
+  max_linear_acceleration: 0.75   # m/s^2
+  max_angular_acceleration: 3.0   # rad/s^2
+  command_timeout_s: 0.25      # watchdog: no command for this long -> stop
+
+torso:                         # prismatic lift
+  min_height_m: 0.0
+  max_height_m: 0.386
+  max_velocity: 0.1            # m/s
+  max_acceleration: 0.5        # m/s^2
+  origin_xyz: [-0.086, 0.0, 0.377]   # torso_lift_link in base_link at height 0
+
+hardware:
+  base:
+    driver: canopen            # CiA 402 wheel drives, profile velocity mode
+    can_interface: virtual     # python-can interface: socketcan on the robot, virtual in simulation
+    can_channel: legs0
+    bitrate: 500000
+    left_node_id: 1
+    right_node_id: 2
+    encoder_counts_per_rev: 16384   # at the wheel (after the gearbox)
+    heartbeat_period_ms: 100
+    heartbeat_timeout_ms: 300
+  torso:
+    driver: serial
+    port: /dev/ttyUSB0         # in simulation the emulator's pseudo-terminal replaces it
+    baudrate: 115200
+    timeout_s: 0.1
+    retries: 3
+
+mapping:
+  tracking_camera: front
+  image_downscale: 4           # training images: native / 4 (848x480 -> 212x120), as public LEGS
+  keyframe:
+    min_translation_m: 0.10
+    min_rotation_deg: 10.0
+    max_overlap: 0.85
+  ba_every_n_keyframes: 150
+  seeds_per_keyframe: 500
+  max_gaussians: 300000
+
+navigation:
+  grid_resolution_m: 0.05
+  obstacle_band_m: [0.10, 1.80]
+  standoff_m: [0.60, 0.70]
