@@ -17,6 +17,7 @@ test: lint
 	$(BIN)/python -m pytest
 
 demo: setup
+	rm -rf demo_out  # regenerated each run
 	$(BIN)/legs sim demo --scene kitchen --out demo_out
 
 bench: setup

@@ -79,6 +79,22 @@ Shape = Literal[
     "roll",
 ]
 
+# Optional variants of a shape / furniture kind (``style`` in a scene file); None = the first listed.
+OBJECT_STYLES: dict[str, tuple[str, ...]] = {
+    "appliance": ("microwave", "toaster", "coffee_maker", "printer"),
+    "tool": ("screwdriver", "scissors"),
+}
+FURNITURE_STYLES: dict[str, tuple[str, ...]] = {
+    "fridge": ("closed", "cooler"),  # cooler: open-front display case with shelf boards
+}
+
+
+def _check_style(kind: str, style: str | None, table: dict[str, tuple[str, ...]]) -> None:
+    if style is not None and style not in table.get(kind, ()):
+        valid = list(table.get(kind, ()))
+        raise ValueError(f"style: {style!r} is not a style of {kind!r}; valid: {valid or 'none'}")
+
+
 FurnitureKind = Literal[
     "counter",
     "island",
@@ -187,6 +203,7 @@ class Room(_Strict):
     wall_height_m: Annotated[float, Field(gt=0)] = 2.7
     floor: Surface = Surface(texture="tiles")
     walls: Surface = Surface(texture="plaster", color=(0.9, 0.9, 0.88))
+    ceiling: Surface | None = Surface(texture="plaster", color=(0.93, 0.93, 0.91))  # None: open top
     interior_walls: list[InteriorWall] = []
 
     @property
@@ -222,6 +239,12 @@ class Furniture(Placed):
     name: str
     kind: FurnitureKind
     surface: Surface = Surface(texture="wood", color=(0.55, 0.4, 0.25))
+    style: str | None = None  # one of FURNITURE_STYLES[kind]
+
+    @model_validator(mode="after")
+    def _style(self) -> Furniture:
+        _check_style(self.kind, self.style, FURNITURE_STYLES)
+        return self
 
 
 class SceneObject(Placed):
@@ -235,6 +258,12 @@ class SceneObject(Placed):
     accent_color: Color | None = None  # second colour (cap, handle, label band) where the shape has one
     label: str | None = None  # text printed on the object's texture (brand-like), if any
     pattern: Texture = "plain"
+    style: str | None = None  # one of OBJECT_STYLES[shape]
+
+    @model_validator(mode="after")
+    def _style(self) -> SceneObject:
+        _check_style(self.shape, self.style, OBJECT_STYLES)
+        return self
 
 
 class Pass(_Strict):
