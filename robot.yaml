@@ -62,12 +62,17 @@ hardware:
     encoder_counts_per_rev: 16384   # at the wheel (after the gearbox)
     heartbeat_period_ms: 100
     heartbeat_timeout_ms: 300
+    left_polarity: 1           # drive counts sign for robot-forward motion; the motors are mirrored,
+    right_polarity: -1         # so the right drive counts down when its wheel rolls forward
   torso:
     driver: serial
     port: /dev/ttyUSB0         # in simulation the emulator's pseudo-terminal replaces it
     baudrate: 115200
-    timeout_s: 0.1
-    retries: 3
+    timeout_s: 0.1             # per attempt: request sent -> valid reply
+    retries: 3                 # extra attempts after a timeout (same sequence number)
+    poll_period_s: 0.05        # the driver's status poll; also feeds the controller's 1 s host watchdog
+    stall_timeout_s: 0.5       # motion commanded but < stall_min_progress_m over this long -> TorsoFault
+    stall_min_progress_m: 0.002
 
 mapping:
   tracking_camera: front

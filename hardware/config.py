@@ -158,6 +158,9 @@ class BaseHardware(_Strict):
     encoder_counts_per_rev: Annotated[int, Field(gt=0)]
     heartbeat_period_ms: Annotated[int, Field(gt=0)]
     heartbeat_timeout_ms: Annotated[int, Field(gt=0)]
+    # Sign of a drive's counts for robot-forward wheel motion (mirrored motors: the right one is -1).
+    left_polarity: Literal[1, -1] = 1
+    right_polarity: Literal[1, -1] = -1
 
     @model_validator(mode="after")
     def _distinct_nodes(self) -> BaseHardware:
@@ -174,6 +177,17 @@ class TorsoHardware(_Strict):
     baudrate: Annotated[int, Field(gt=0)]
     timeout_s: PosFloat
     retries: Annotated[int, Field(ge=0)]
+    poll_period_s: PosFloat
+    stall_timeout_s: PosFloat
+    stall_min_progress_m: PosFloat
+
+    @model_validator(mode="after")
+    def _stall_window(self) -> TorsoHardware:
+        if self.stall_timeout_s <= self.poll_period_s:
+            raise ValueError(
+                f"stall_timeout_s ({self.stall_timeout_s}) must exceed poll_period_s ({self.poll_period_s})"
+            )
+        return self
 
 
 class Hardware(_Strict):

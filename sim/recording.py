@@ -12,7 +12,7 @@ import json
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +20,7 @@ import yaml
 
 from hardware.bag import BagWriter
 from hardware.config import RobotConfig
+from hardware.errors import HardwareFault
 from hardware.interfaces import RigFrames
 from sim.camera_rig import RigTruth
 from sim.robot import SimRobot
@@ -32,7 +33,8 @@ class RecordingSummary:
     scene: str
     traversal: str
     completed: bool
-    reason: str  # why it ended: "completed", "time limit", "interrupted", or the abort message
+    # why it ended: "completed", "time limit", "interrupted", "hardware fault: ...", or why it aborted
+    reason: str
     captures: int = 0
     odometry_messages: int = 0
     duration_s: float = 0.0
@@ -43,7 +45,6 @@ class RecordingSummary:
     render_ms_mean: float = 0.0
     bag: str = ""
     ground_truth: str = ""
-    extra: dict[str, object] = field(default_factory=dict)
 
 
 def prepare_out_dir(out: Path) -> None:
@@ -148,6 +149,8 @@ def record(
         except TraversalAborted as e:
             limit = max_duration_s is not None and "exceeded" in str(e)
             summary.reason = "time limit" if limit else str(e)
+        except HardwareFault as e:  # the driver already stopped the robot; keep what was recorded
+            summary.reason = f"hardware fault: {e}"
         except KeyboardInterrupt:
             summary.reason = "interrupted"
         finally:

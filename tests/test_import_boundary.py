@@ -64,6 +64,7 @@ def test_robot_packages_load_without_sim_in_process():
         ".".join(p.relative_to(REPO).with_suffix("").parts).removesuffix(".__init__")
         for pkg in ROBOT_PACKAGES
         for p in sorted((REPO / pkg).rglob("*.py"))
+        if p.name != "__main__.py"  # runs the CLI when imported
     ]
     code = (
         "import importlib, sys\n"
