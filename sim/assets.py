@@ -32,6 +32,7 @@ from __future__ import annotations
 import colorsys
 import hashlib
 import math
+import typing
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Literal
@@ -39,7 +40,7 @@ from typing import Literal
 import cv2
 import numpy as np
 
-from sim.scene import Furniture, SceneObject
+from sim.scene import Furniture, SceneObject, Texture
 
 GeomType = Literal["box", "cylinder", "sphere", "capsule", "ellipsoid"]
 RGB = tuple[float, float, float]
@@ -653,21 +654,8 @@ def support_surfaces(f: Furniture) -> list[Support]:
 # ---------------------------------------------------------------------------------------------------
 # Textures
 
-SCENE_TEXTURES = (
-    "plain",
-    "wood",
-    "tiles",
-    "carpet",
-    "concrete",
-    "plaster",
-    "brick",
-    "marble",
-    "metal",
-    "fabric",
-    "stripes",
-    "dots",
-    "checker",
-)
+# The finishes a scene file may name (the schema's Texture literal is the one list).
+SCENE_TEXTURES: tuple[str, ...] = typing.get_args(Texture)
 # Kinds used by the shape templates themselves (not selectable in scene files).
 ASSET_TEXTURES = ("keys", "clock_face", "screen", "whiteboard")
 
