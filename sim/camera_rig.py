@@ -90,7 +90,9 @@ class SimCameraRig(CameraRig):
     Depth outside each camera's [min_m, max_m] is 0 (invalid), as the real sensors report it; an
     optional :class:`DepthNoise` is applied with a generator seeded by ``seed``. Stamps are sim time,
     or ``clock()`` when given (the simulated robot passes the drivers' clock so that frames and wheel
-    odometry share one time base, as on the robot).
+    odometry share one time base, as on the robot). The torso height reported with the frames is the
+    simulator's, or ``torso_height()`` when given (the simulated robot passes its torso driver's
+    reading: the robot software must see only what the robot measures).
     """
 
     def __init__(
@@ -102,6 +104,7 @@ class SimCameraRig(CameraRig):
         seed: int = 0,
         cameras: Sequence[str] | None = None,
         clock: Callable[[], float] | None = None,
+        torso_height: Callable[[], float] | None = None,
     ) -> None:
         check_downscale(robot_cfg, downscale)
         self.world, self.robot, self.downscale, self.depth_noise = world, robot_cfg, downscale, depth_noise
@@ -112,6 +115,7 @@ class SimCameraRig(CameraRig):
             raise ValueError("SimCameraRig needs at least one camera")
         self._rng = np.random.default_rng(seed)
         self._clock = clock
+        self._torso_height = torso_height
 
     @property
     def camera_names(self) -> list[str]:
@@ -153,4 +157,5 @@ class SimCameraRig(CameraRig):
                 np.float32
             )
             frames[cam.name] = CameraFrame(cam.name, stamp, o.rgb, depth, self.intrinsics(cam.name))
-        return RigFrames(stamp=stamp, frames=frames, torso_height=first.torso_height), outs
+        torso = self._torso_height() if self._torso_height is not None else first.torso_height
+        return RigFrames(stamp=stamp, frames=frames, torso_height=torso), outs

@@ -57,7 +57,13 @@ class SimRobot:
         self._base: CanopenBase | None = None
         self._torso: SerialTorso | None = None
         self._rig = SimCameraRig(
-            self.world, cfg, downscale=downscale, depth_noise=depth_noise, seed=seed, clock=time.monotonic
+            self.world,
+            cfg,
+            downscale=downscale,
+            depth_noise=depth_noise,
+            seed=seed,
+            clock=time.monotonic,
+            torso_height=lambda: self.torso.height(),
         )
 
     def _tick(self, dt: float) -> None:
@@ -71,7 +77,8 @@ class SimRobot:
         is bound to this thread), and doing it before the drivers start keeps its ~0.5 s hold of the
         interpreter from starving the CAN heartbeats.
         """
-        self._rig.capture()
+        cam = self.cfg.cameras[0]
+        self.world.render(cam.name, cam.width // self._rig.downscale, cam.height // self._rig.downscale)
         self.host.start()
         try:
             self._base = CanopenBase(self.cfg, can_interface="virtual", can_channel=self.channel)

@@ -1,0 +1,145 @@
+"""Per-tile evaluation and front-to-back compositing of 2D Gaussians, with an explicit backward.
+
+This is the rasterizer's hot core (the analogue of gsplat's ``rasterize_to_pixels``).
+
+Rules (3DGS): alpha is clamped to <= 0.99; a Gaussian with alpha < 1/255 at a pixel is skipped;
+compositing stops before the Gaussian that would push the transmittance below 1e-4.
+Gradients are the exact derivatives of that piecewise function: zero where alpha is clamped or
+skipped (the 3DGS CUDA kernel passes the gradient through the 0.99 clamp; we do not).
+
+A native kernel can replace :class:`BlendTiles` (same inputs, outputs and gradients) without
+touching callers.
+"""
+
+from __future__ import annotations
+
+import torch
+
+ALPHA_MIN = 1.0 / 255.0
+ALPHA_MAX = 0.99
+TRANSMITTANCE_MIN = 1e-4
+
+
+def _composite(alpha_raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(T, P, M) raw alpha, depth-sorted along M -> (weights, alpha_eff, T_before, T_final).
+
+    weights (T, P, M) = alpha_eff * T_before; alpha_eff (T, P, M) after clamp/skip/termination;
+    T_before (T, P, M) transmittance in front of each Gaussian; T_final (T, P).
+    """
+    a = torch.clamp(alpha_raw, max=ALPHA_MAX)
+    a = torch.where(a < ALPHA_MIN, torch.zeros_like(a), a)
+    # Transmittance only decreases, so "stop at the first Gaussian with T*(1-a) < 1e-4" is a mask.
+    a = torch.where(torch.cumprod(1.0 - a, dim=-1) < TRANSMITTANCE_MIN, torch.zeros_like(a), a)
+    t_incl = torch.cumprod(1.0 - a, dim=-1)
+    t_before = torch.cat([torch.ones_like(t_incl[..., :1]), t_incl[..., :-1]], dim=-1)
+    return a * t_before, a, t_before, t_incl[..., -1]
+
+
+def _gauss(
+    pix: torch.Tensor, uv: torch.Tensor, conics: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """exp(-0.5 d^T conic d) (T, P, M) with d = (dx, dy) = pixel centre - mean; also dx, dy."""
+    dx = pix[:, :, None, 0] - uv[:, None, :, 0]
+    dy = pix[:, :, None, 1] - uv[:, None, :, 1]
+    a, b, c = (conics[:, None, :, k] for k in range(3))
+    power = -0.5 * (a * dx * dx + c * dy * dy) - b * dx * dy
+    return torch.exp(power), dx, dy
+
+
+def _forward(
+    pix: torch.Tensor, uv: torch.Tensor, conics: torch.Tensor, opacities: torch.Tensor, values: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    gauss, _, _ = _gauss(pix, uv, conics)
+    weights, _, _, t_final = _composite(opacities[:, None, :] * gauss)
+    return torch.bmm(weights, values), t_final
+
+
+def _backward(pix, uv, conics, opacities, values, g_out, g_t) -> tuple[torch.Tensor, ...]:
+    gauss, dx, dy = _gauss(pix, uv, conics)
+    alpha_raw = opacities[:, None, :] * gauss
+    weights, a, t_before, t_final = _composite(alpha_raw)
+    # out = sum_i a_i T_i f_i  =>  d out / d a_k = T_k f_k - (sum_{i>k} w_i f_i) / (1 - a_k);
+    # dotting with g_out first keeps everything (T, P, M) instead of (T, P, M, C).
+    gf = torch.bmm(g_out, values.transpose(1, 2))  # (T, P, M)
+    wg = weights * gf
+    behind = wg.sum(-1, keepdim=True) - torch.cumsum(wg, dim=-1)
+    g_a = t_before * gf - (behind + (g_t * t_final)[..., None]) / (1.0 - a)
+    active = (a > 0) & (alpha_raw < ALPHA_MAX)  # d a_eff / d alpha_raw is 1 here, 0 elsewhere
+    g_alpha = torch.where(active, g_a, torch.zeros_like(g_a))
+    # alpha_raw = o * exp(power): d/do = exp(power), d/dpower = alpha_raw.
+    g_opacities = (g_alpha * gauss).sum(1)
+    g_pow = g_alpha * alpha_raw  # dL / d power
+    # power = -0.5 (a dx^2 + c dy^2) - b dx dy with dx = pixel - u; the conic is constant over
+    # the tile's pixels, so reduce the five pixel moments of g_pow first.
+    gx, gy = g_pow * dx, g_pow * dy
+    s_x, s_y = gx.sum(1), gy.sum(1)
+    s_xx, s_xy, s_yy = (gx * dx).sum(1), (gx * dy).sum(1), (gy * dy).sum(1)
+    a_, b_, c_ = conics.unbind(-1)
+    g_uv = torch.stack([a_ * s_x + b_ * s_y, c_ * s_y + b_ * s_x], -1)
+    g_conics = torch.stack([-0.5 * s_xx, -s_xy, -0.5 * s_yy], -1)
+    g_values = torch.bmm(weights.transpose(1, 2), g_out)  # (T, M, C)
+    return g_uv, g_conics, g_opacities, g_values
+
+
+_compiled: dict[str, object] = {}
+
+
+def _kernels(compiled: bool) -> tuple:
+    """The (forward, backward) pair, compiled once per process on first request."""
+    if not compiled:
+        return _forward, _backward
+    if not _compiled:
+        _compiled["fwd"] = torch.compile(_forward, dynamic=True)
+        _compiled["bwd"] = torch.compile(_backward, dynamic=True)
+    return _compiled["fwd"], _compiled["bwd"]
+
+
+class BlendTiles(torch.autograd.Function):
+    """Autograd Function: (pix, uv, conics, opacities, values) -> (out (T,P,C), T_final (T,P))."""
+
+    @staticmethod
+    def forward(ctx, pix, uv, conics, opacities, values, compiled: bool = False):
+        fwd, _ = _kernels(compiled)
+        out, t_final = fwd(pix, uv, conics, opacities, values)
+        ctx.save_for_backward(pix, uv, conics, opacities, values)
+        ctx.compiled = compiled
+        return out, t_final
+
+    @staticmethod
+    def backward(ctx, g_out: torch.Tensor, g_t: torch.Tensor):
+        _, bwd = _kernels(ctx.compiled)
+        grads = bwd(*ctx.saved_tensors, g_out.contiguous(), g_t.contiguous())
+        return None, *grads, None
+
+
+def blend_tiles(
+    pix: torch.Tensor,
+    uv: torch.Tensor,
+    conics: torch.Tensor,
+    opacities: torch.Tensor,
+    values: torch.Tensor,
+    compiled: bool = False,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Evaluate and composite depth-sorted 2D Gaussians front to back, independently per tile.
+
+    pix: (T, P, 2) pixel centres (u + 0.5, v + 0.5) of the P pixels of each of T tiles (no grad).
+    uv: (T, M, 2) projected means of the tile's M Gaussians, sorted near to far along M.
+    conics: (T, M, 3) inverse 2D covariances (a, b, c) of [[a, b], [b, c]].
+    opacities: (T, M) in [0, 1]; padding slots have opacity 0.
+    values: (T, M, C) per-Gaussian channels to composite (features, depth, ...).
+    compiled: run forward and backward through ``torch.compile``.
+    Returns out (T, P, C) = sum_i w_i values_i and the final transmittance (T, P).
+    """
+    if uv.dim() != 3 or uv.shape[2] != 2:
+        raise ValueError(f"uv must have shape (T, M, 2), got {tuple(uv.shape)}")
+    t, m = uv.shape[:2]
+    checks = [
+        ("pix", pix, pix.dim() == 3 and pix.shape[0] == t and pix.shape[2] == 2, f"({t}, P, 2)"),
+        ("conics", conics, tuple(conics.shape) == (t, m, 3), f"({t}, {m}, 3)"),
+        ("opacities", opacities, tuple(opacities.shape) == (t, m), f"({t}, {m})"),
+        ("values", values, values.dim() == 3 and values.shape[:2] == (t, m), f"({t}, {m}, C)"),
+    ]
+    for name, tensor, ok, shape in checks:
+        if not ok:
+            raise ValueError(f"{name} must have shape {shape} to match uv, got {tuple(tensor.shape)}")
+    return BlendTiles.apply(pix, uv, conics, opacities, values, compiled)

@@ -1,0 +1,223 @@
+"""Public entry point: rasterize 3D Gaussians into features, expected depth and alpha images.
+
+``rasterize`` picks a backend: the tile-based PyTorch rasterizer here (CPU or any device) or
+gsplat's CUDA ``rasterization()`` (see :mod:`mapping.splat.gsplat_backend`). Both follow 3DGS:
+alpha = opacity * exp(-0.5 d^T Sigma2D^-1 d) with Sigma2D + 0.3 px^2 low-pass, alpha <= 0.99,
+skip alpha < 1/255, stop when transmittance < 1e-4, Gaussians composited near to far.
+
+Torch backend: the image is cut into ``tile_size`` x ``tile_size`` tiles; each Gaussian is binned
+to every tile its screen extent touches; each tile keeps its ``max_per_tile`` nearest Gaussians
+(the rest are dropped and counted in ``meta.overflow_pairs``/``meta.overflow_tiles``) and is
+composited by :func:`mapping.splat.blend.blend_tiles`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from mapping.splat.blend import blend_tiles
+from mapping.splat.projection import Projection, project_gaussians
+
+BACKENDS = ("auto", "torch", "gsplat")
+
+
+@dataclass
+class RasterMeta:
+    """Side outputs of one render.
+
+    means2d: (N, 2) projected centres in pixels; ``retain_grad()`` was called when it needs grad, so
+        after ``backward()`` its ``.grad`` is the view-space gradient used for densification.
+    radii: (N,) int64 screen radius in pixels; 0 = not rendered.
+    visible: number of Gaussians with radius > 0.
+    overflow_pairs: Gaussian-tile pairs dropped because a tile had more than ``max_per_tile``
+        (always 0 for gsplat, which has no cap).
+    overflow_tiles: tiles that dropped at least one Gaussian.
+    backend: "torch" or "gsplat".
+    """
+
+    means2d: torch.Tensor
+    radii: torch.Tensor
+    visible: int
+    overflow_pairs: int
+    overflow_tiles: int
+    backend: str
+
+
+@dataclass
+class RasterOutput:
+    """features (H, W, C) composited features plus background * (1 - alpha);
+    depth (H, W) expected camera z in metres, sum_i w_i z_i / alpha (alpha-normalised; 0 where alpha
+    is 0); alpha (H, W) accumulated opacity 1 - final transmittance."""
+
+    features: torch.Tensor
+    depth: torch.Tensor
+    alpha: torch.Tensor
+    meta: RasterMeta
+
+
+def _check_inputs(means, quats, scales, opacities, features, viewmat, K, width, height, background):
+    n = means.shape[0] if means.dim() == 2 else -1
+    expected = {
+        "means": (means, (n, 3)),
+        "quats": (quats, (n, 4)),
+        "scales": (scales, (n, 3)),
+        "opacities": (opacities, (n,)),
+        "viewmat": (viewmat, (4, 4)),
+        "K": (K, (3, 3)),
+    }
+    for name, (tensor, shape) in expected.items():
+        if tuple(tensor.shape) != shape:
+            raise ValueError(f"{name} must have shape {shape} (N = len(means)), got {tuple(tensor.shape)}")
+    if features.dim() != 2 or features.shape[0] != n:
+        raise ValueError(f"features must have shape (N={n}, C), got {tuple(features.shape)}")
+    if background is not None and tuple(background.shape) != (features.shape[1],):
+        raise ValueError(
+            f"background must have shape (C={features.shape[1]},), got {tuple(background.shape)}"
+        )
+    if width <= 0 or height <= 0:
+        raise ValueError(f"width and height must be positive, got {width}x{height}")
+
+
+def rasterize(
+    means: torch.Tensor,
+    quats: torch.Tensor,
+    scales: torch.Tensor,
+    opacities: torch.Tensor,
+    features: torch.Tensor,
+    viewmat: torch.Tensor,
+    K: torch.Tensor,
+    width: int,
+    height: int,
+    *,
+    near: float = 0.05,
+    far: float = 100.0,
+    background: torch.Tensor | None = None,
+    backend: str = "auto",
+    tile_size: int = 16,
+    max_per_tile: int = 64,
+    compile_blend: bool = False,
+) -> RasterOutput:
+    """Render N Gaussians into one pinhole camera.
+
+    means (N, 3) world frame; quats (N, 4) wxyz (normalised here); scales (N, 3) linear std-devs;
+    opacities (N,) in [0, 1]; features (N, C) any channels (RGB, language features, ...);
+    viewmat (4, 4) world-to-camera, OpenCV optical frame; K (3, 3) pinhole intrinsics, pixel centres
+    at (u + 0.5, v + 0.5); background (C,) or None (zeros).
+    backend: "torch" (tile rasterizer), "gsplat" (CUDA; needs gsplat), or "auto" (gsplat when the
+    inputs are on CUDA and gsplat imports, else torch). ``tile_size``/``max_per_tile``/
+    ``compile_blend`` apply to the torch backend only.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    _check_inputs(means, quats, scales, opacities, features, viewmat, K, width, height, background)
+    if backend == "auto":
+        from mapping.splat import gsplat_backend
+
+        backend = "gsplat" if means.is_cuda and gsplat_backend.available() else "torch"
+    if backend == "gsplat":
+        from mapping.splat.gsplat_backend import rasterize_gsplat
+
+        return rasterize_gsplat(
+            means, quats, scales, opacities, features, viewmat, K, width, height,
+            near=near, far=far, background=background, tile_size=tile_size,
+        )  # fmt: skip
+    if tile_size <= 0 or max_per_tile <= 0:
+        raise ValueError(f"tile_size and max_per_tile must be positive, got {tile_size}, {max_per_tile}")
+    return _rasterize_torch(
+        means, quats, scales, opacities, features, viewmat, K, width, height,
+        near, far, background, tile_size, max_per_tile, compile_blend,
+    )  # fmt: skip
+
+
+def _bin_tiles(
+    proj: Projection, tiles_x: int, tiles_y: int, tile_size: int, max_per_tile: int
+) -> tuple[torch.Tensor, int, int]:
+    """Depth-sorted Gaussian indices per tile: (T, M) int64, padded with N; plus overflow counts."""
+    n, dev = proj.radii.shape[0], proj.radii.device
+    num_tiles = tiles_x * tiles_y
+    with torch.no_grad():
+        vis = torch.nonzero(proj.radii > 0).squeeze(1)
+        vis = vis[torch.argsort(proj.depths.detach()[vis], stable=True)]  # near to far
+        r = proj.radii[vis].to(proj.means2d.dtype)
+        uv = proj.means2d.detach()[vis]
+        x0 = torch.clamp(torch.floor((uv[:, 0] - r) / tile_size), 0, tiles_x - 1).long()
+        x1 = torch.clamp(torch.floor((uv[:, 0] + r) / tile_size), 0, tiles_x - 1).long()
+        y0 = torch.clamp(torch.floor((uv[:, 1] - r) / tile_size), 0, tiles_y - 1).long()
+        y1 = torch.clamp(torch.floor((uv[:, 1] + r) / tile_size), 0, tiles_y - 1).long()
+        nx, ny = x1 - x0 + 1, y1 - y0 + 1
+        counts = nx * ny
+        owner = torch.repeat_interleave(torch.arange(vis.numel(), device=dev), counts)  # rank in depth order
+        start = torch.cumsum(counts, 0) - counts
+        local = torch.arange(owner.numel(), device=dev) - start[owner]
+        tile = (y0[owner] + local // nx[owner]) * tiles_x + x0[owner] + local % nx[owner]
+        # Stable sort by tile keeps the depth order inside each tile.
+        order = torch.argsort(tile, stable=True)
+        tile, gauss = tile[order], vis[owner[order]]
+        per_tile = torch.bincount(tile, minlength=num_tiles)
+        slot = torch.arange(tile.numel(), device=dev) - (torch.cumsum(per_tile, 0) - per_tile)[tile]
+        m = max(1, min(max_per_tile, int(per_tile.max()) if per_tile.numel() else 0))
+        keep = slot < m
+        index = torch.full((num_tiles, m), n, dtype=torch.int64, device=dev)
+        index[tile[keep], slot[keep]] = gauss[keep]
+        overflow = torch.clamp(per_tile - max_per_tile, min=0)
+    return index, int(overflow.sum()), int((overflow > 0).sum())
+
+
+def _with_sentinel(t: torch.Tensor) -> torch.Tensor:
+    """(N, ...) -> (N + 1, ...) with a zero row appended (index N = empty slot)."""
+    return torch.cat([t, t.new_zeros((1, *t.shape[1:]))])
+
+
+def _rasterize_torch(
+    means, quats, scales, opacities, features, viewmat, K, width, height,
+    near, far, background, tile_size, max_per_tile, compile_blend,
+) -> RasterOutput:  # fmt: skip
+    proj = project_gaussians(means, quats, scales, opacities, viewmat, K, width, height, near, far)
+    if proj.means2d.requires_grad:
+        proj.means2d.retain_grad()
+    tiles_x, tiles_y = -(-width // tile_size), -(-height // tile_size)
+    index, overflow_pairs, overflow_tiles = _bin_tiles(proj, tiles_x, tiles_y, tile_size, max_per_tile)
+
+    # Row N is a transparent sentinel for padded slots (it also keeps N = 0 scenes in the graph).
+    c = features.shape[1]
+    uv = _with_sentinel(proj.means2d)[index]  # (T, M, 2)
+    conic = _with_sentinel(proj.conics)[index]  # (T, M, 3)
+    opac = _with_sentinel(opacities)[index]  # (T, M)
+    values = _with_sentinel(torch.cat([features, proj.depths[:, None]], dim=1))[index]  # (T, M, C + 1)
+
+    dev = means.device
+    ty, tx = torch.meshgrid(
+        torch.arange(tiles_y, device=dev), torch.arange(tiles_x, device=dev), indexing="ij"
+    )
+    py, px = torch.meshgrid(
+        torch.arange(tile_size, device=dev), torch.arange(tile_size, device=dev), indexing="ij"
+    )
+    dtype = means.dtype
+    pix_x = (tx.reshape(-1, 1) * tile_size + px.reshape(1, -1)).to(dtype) + 0.5  # (T, P)
+    pix_y = (ty.reshape(-1, 1) * tile_size + py.reshape(1, -1)).to(dtype) + 0.5
+    pix = torch.stack([pix_x, pix_y], -1)  # (T, P, 2)
+
+    out, t_final = blend_tiles(pix, uv, conic, opac, values, compiled=compile_blend)
+
+    def to_image(t: torch.Tensor) -> torch.Tensor:  # (T, P, ...) -> (H, W, ...)
+        tail = t.shape[2:]
+        img = t.reshape(tiles_y, tiles_x, tile_size, tile_size, *tail).transpose(1, 2)
+        return img.reshape(tiles_y * tile_size, tiles_x * tile_size, *tail)[:height, :width]
+
+    img = to_image(out)
+    alpha = 1.0 - to_image(t_final)
+    feats = img[..., :c]
+    if background is not None:
+        feats = feats + (1.0 - alpha)[..., None] * background
+    depth = torch.where(alpha > 0, img[..., c] / torch.clamp(alpha, min=1e-10), torch.zeros_like(alpha))
+    meta = RasterMeta(
+        means2d=proj.means2d,
+        radii=proj.radii,
+        visible=int((proj.radii > 0).sum()),
+        overflow_pairs=overflow_pairs,
+        overflow_tiles=overflow_tiles,
+        backend="torch",
+    )
+    return RasterOutput(features=feats, depth=depth, alpha=alpha, meta=meta)

@@ -1,0 +1,314 @@
+"""The tracker: RigFrames + wheel odometry + torso height in, T_world_base and every rig camera's
+T_world_cam out, with keyframe decisions, counted input rejections and counted tracking losses.
+
+Fusion with wheel odometry (base_link in ``odom``, planar):
+- ``map`` is the ``odom`` frame: the first accepted frame is placed at the wheel pose of its stamp
+  (identity where no odometry has arrived), so map and odom agree until VO corrects wheel drift.
+- The tracking camera is tracked frame-to-keyframe with RGB-D VO; where that fails (cv2.Odometry
+  converges only within ~5 deg), it is retried from the previous frame and the frame becomes a
+  keyframe ("tracking_weak"). Each estimate is checked for depth consistency (inlier ratio),
+  plausible size, and, where wheel odometry covers both stamps (interpolated, or extrapolated with
+  the reading's v and omega), agreement with the wheel motion over the same interval. cv2.Odometry
+  takes no initial guess, so the wheels act as a gate and a fallback, not as a prior.
+- When VO fails any check, the step is flagged lost (reason counted) and the wheel motion since the
+  keyframe is used instead (the pose is held where there is no odometry); the frame then starts a new
+  keyframe segment so tracking resumes from it rather than drifting silently.
+- Other cameras follow from T_world_base and robot.yaml extrinsics at the frame's torso height.
+"""
+
+from __future__ import annotations
+
+from bisect import bisect_left
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hardware.config import RobotConfig
+from hardware.interfaces import CameraFrame, Odometry, RigFrames
+from mapping.tracking.keyframes import KeyframeDecision, KeyframeSelector, estimate_overlap, rotation_deg
+from mapping.tracking.rgbd_odometry import RgbdOdometry, VoFrame
+
+
+@dataclass(frozen=True)
+class TrackerSettings:
+    """Loss and validation thresholds (tracker internals, not robot properties).
+
+    min_valid_depth: fraction of valid depth pixels a tracking frame needs.
+    min_inlier_ratio: depth-consistent fraction below which a VO estimate is rejected.
+    max_step_translation_m / max_step_rotation_deg: largest plausible motion from the keyframe.
+    wheel_max_translation_diff_m / wheel_max_rotation_diff_deg (+ wheel_relative_tolerance times the
+    wheel motion itself): largest VO-vs-wheel disagreement since the keyframe.
+    max_odometry_gap_s: wheel readings are extrapolated at most this far to a frame stamp.
+    depth_tolerance_m: depth agreement for an inlier.
+    """
+
+    min_valid_depth: float = 0.2
+    min_inlier_ratio: float = 0.85
+    max_step_translation_m: float = 0.5
+    max_step_rotation_deg: float = 30.0
+    wheel_max_translation_diff_m: float = 0.02
+    wheel_max_rotation_diff_deg: float = 2.0
+    wheel_relative_tolerance: float = 0.2
+    max_odometry_gap_s: float = 0.4
+    depth_tolerance_m: float = 0.03
+
+
+@dataclass(frozen=True)
+class TrackResult:
+    """Output for one accepted frame. Poses are 4x4 X-to-world: T_world_base (base_link),
+    T_world_cam[name] (each rig camera's optical frame). source: "init", "vo" or "wheel"/"hold"
+    (fallbacks when VO was lost, ``loss_reason`` says why)."""
+
+    stamp: float
+    T_world_base: np.ndarray
+    T_world_cam: dict[str, np.ndarray]
+    keyframe: KeyframeDecision
+    segment: int
+    source: str
+    loss_reason: str | None
+    inlier_ratio: float
+
+
+@dataclass
+class TrackerStats:
+    accepted: int = 0
+    keyframes: int = 0
+    segments: int = 0
+    keyframe_retries: int = 0
+    rejected: Counter[str] = field(default_factory=Counter)
+    lost: Counter[str] = field(default_factory=Counter)
+
+
+def _planar(x: float, y: float, yaw: float) -> np.ndarray:
+    T = np.eye(4)
+    c, s = np.cos(yaw), np.sin(yaw)
+    T[:2, :2] = [[c, -s], [s, c]]
+    T[:2, 3] = (x, y)
+    return T
+
+
+@dataclass(frozen=True)
+class _Keyframe:
+    stamp: float
+    frame: VoFrame
+    T_world_cam: np.ndarray
+    torso_height: float
+    T_odom_base: np.ndarray | None
+
+
+class Tracker:
+    """Tracks the rig's ``mapping.tracking_camera``; see the module docstring for the fusion."""
+
+    def __init__(self, cfg: RobotConfig, settings: TrackerSettings | None = None) -> None:
+        self.cfg = cfg
+        self.settings = settings or TrackerSettings()
+        self.camera = cfg.mapping.tracking_camera
+        self.selector = KeyframeSelector(cfg.mapping.keyframe)
+        self.stats = TrackerStats()
+        self._odo: list[Odometry] = []
+        self._vo: RgbdOdometry | None = None
+        self._shape: tuple[int, int] | None = None
+        self._K: np.ndarray | None = None
+        self._kf: _Keyframe | None = None
+        self._last_stamp: float | None = None
+        self._prev: _Keyframe | None = None  # the last accepted frame
+
+    # --- wheel odometry -------------------------------------------------------------------------
+    def add_odometry(self, odo: Odometry) -> bool:
+        """Buffer a wheel reading; non-finite values or a stamp not after the last are rejected."""
+        vals = (odo.stamp, odo.x, odo.y, odo.yaw, odo.v, odo.omega)
+        if not all(np.isfinite(v) for v in vals):
+            return self._reject("odometry_non_finite")
+        if self._odo and odo.stamp <= self._odo[-1].stamp:
+            return self._reject("odometry_stamp_not_increasing")
+        self._odo.append(odo)
+        return True
+
+    def wheel_pose_at(self, stamp: float) -> np.ndarray | None:
+        """T_odom_base (4, 4) at ``stamp``: interpolated between the buffered readings around it, or
+        extrapolated with the nearest reading's (v, omega) up to ``max_odometry_gap_s`` beyond them
+        (wheel readings may arrive slower than, and before, the frames). None when not covered."""
+        if not self._odo:
+            return None
+        stamps = [o.stamp for o in self._odo]
+        i = bisect_left(stamps, stamp)
+        gap = self.settings.max_odometry_gap_s
+        if 0 < i < len(stamps):
+            a, b = self._odo[i - 1], self._odo[i]
+            if b.stamp - a.stamp > 2 * gap:
+                return None
+            w = (stamp - a.stamp) / (b.stamp - a.stamp)
+            dyaw = np.arctan2(np.sin(b.yaw - a.yaw), np.cos(b.yaw - a.yaw))
+            return _planar(a.x + w * (b.x - a.x), a.y + w * (b.y - a.y), a.yaw + w * dyaw)
+        o = self._odo[0] if i == 0 else self._odo[-1]
+        dt = stamp - o.stamp
+        if abs(dt) > gap:
+            return None
+        heading = o.yaw + 0.5 * o.omega * dt  # midpoint rule for a constant-(v, omega) arc
+        return _planar(
+            o.x + o.v * dt * np.cos(heading), o.y + o.v * dt * np.sin(heading), o.yaw + o.omega * dt
+        )
+
+    def _prune_odometry(self) -> None:
+        """Drop readings no frame can need any more: those before the keyframe's (the oldest
+        reference) stamp, keeping one earlier reading to interpolate from."""
+        assert self._kf is not None
+        stamps = [o.stamp for o in self._odo]
+        keep_from = max(bisect_left(stamps, self._kf.stamp) - 1, 0)
+        del self._odo[:keep_from]
+
+    # --- frames ---------------------------------------------------------------------------------
+    def _reject(self, reason: str) -> bool:
+        self.stats.rejected[reason] += 1
+        return False
+
+    def _validate(self, rig: RigFrames) -> str | None:
+        """The rejection reason for ``rig``, or None when it is usable."""
+        if not np.isfinite(rig.stamp):
+            return "stamp_non_finite"
+        if self._last_stamp is not None and rig.stamp <= self._last_stamp:
+            return "stamp_not_increasing"
+        if not np.isfinite(rig.torso_height):
+            return "torso_height_non_finite"
+        cam: CameraFrame | None = rig.frames.get(self.camera)
+        if cam is None:
+            return "tracking_camera_missing"
+        if cam.depth is None or cam.depth.ndim != 2 or cam.rgb is None:
+            return "depth_missing"
+        if cam.rgb.ndim != 3 or cam.rgb.shape[2] != 3 or cam.rgb.dtype != np.uint8:
+            return "rgb_not_hxwx3_uint8"
+        if cam.rgb.shape[:2] != cam.depth.shape or (self._shape and cam.depth.shape != self._shape):
+            return "image_size_mismatch"
+        K = np.asarray(cam.K, float)
+        if K.shape != (3, 3) or not np.isfinite(K).all() or K[0, 0] <= 0 or K[1, 1] <= 0:
+            return "intrinsics_invalid"
+        if self._K is not None and not np.allclose(K, self._K):
+            return "intrinsics_changed"
+        depth = cam.depth
+        valid = np.isfinite(depth) & (depth > 0)
+        if valid.mean() < self.settings.min_valid_depth:
+            return "too_little_valid_depth"
+        return None
+
+    def T_world_cams(self, T_world_base: np.ndarray, torso_height: float) -> dict[str, np.ndarray]:
+        """Every rig camera's T_world_cam (4, 4) for a base pose and torso height."""
+        return {n: T_world_base @ self.cfg.T_base_cam(n, torso_height) for n in self.cfg.camera_names}
+
+    def track(self, rig: RigFrames) -> TrackResult | None:
+        """Track one rig capture; returns None (and counts the reason) when the input is rejected."""
+        reason = self._validate(rig)
+        if reason is not None:
+            self._reject(reason)
+            return None
+        cam = rig.frames[self.camera]
+        depth = np.where(np.isfinite(cam.depth), cam.depth, 0.0).astype(np.float32)
+        if self._vo is None:
+            c = self.cfg.camera(self.camera)
+            self._vo = RgbdOdometry(cam.K, c.depth.min_m, c.depth.max_m, self.settings.depth_tolerance_m)
+            self._shape, self._K = depth.shape, np.asarray(cam.K, float)
+        frame = self._vo.prepare(cam.rgb, depth)
+        h = float(rig.torso_height)
+        T_base_cam = self.cfg.T_base_cam(self.camera, h)
+        T_odom_base = self.wheel_pose_at(rig.stamp)
+
+        loss: str | None = None
+        inliers = 1.0
+        if self._kf is None:
+            T_world_base = T_odom_base if T_odom_base is not None else np.eye(4)
+            T_world_cam, source = T_world_base @ T_base_cam, "init"
+            decision = KeyframeDecision(True, "first", 0.0, 0.0, 0.0)
+        else:
+            kf = self._kf
+            T_kf_cam_wheel = None  # wheel motion since the keyframe, in the keyframe's optical frame
+            if T_odom_base is not None and kf.T_odom_base is not None:
+                T_kf_base = np.linalg.inv(kf.T_odom_base) @ T_odom_base
+                T_kf_cam_wheel = np.linalg.inv(self.cfg.T_base_cam(self.camera, kf.torso_height)) @ (
+                    T_kf_base @ T_base_cam
+                )
+            T_kf_cam, loss, inliers, overlap = self._estimate(kf.frame, np.eye(4), frame, T_kf_cam_wheel)
+            source, reason = "vo", None
+            prev = self._prev
+            if loss is not None and prev is not None and prev.frame is not kf.frame:
+                # Beyond cv2.Odometry's basin from the keyframe (~5 deg): track from the previous frame
+                # and make this frame the keyframe, so the next frames track from it.
+                self.stats.keyframe_retries += 1
+                T_kf_prev = np.linalg.inv(kf.T_world_cam) @ prev.T_world_cam
+                T_kf_cam2, loss2, inliers2, _ = self._estimate(prev.frame, T_kf_prev, frame, T_kf_cam_wheel)
+                if loss2 is None:
+                    T_kf_cam, loss, inliers, reason = T_kf_cam2, None, inliers2, "tracking_weak"
+            if loss is not None:
+                if T_kf_cam_wheel is not None:
+                    T_kf_cam, source = T_kf_cam_wheel, "wheel"
+                else:
+                    assert prev is not None  # a keyframe exists, so a previous frame does
+                    T_kf_cam, source = np.linalg.inv(kf.T_world_cam) @ prev.T_world_cam, "hold"
+                self.stats.lost[loss] += 1
+                self.stats.segments += 1
+                reason = "new_segment"
+            T_world_cam = kf.T_world_cam @ T_kf_cam
+            if reason is None:
+                decision = self.selector.decide(T_kf_cam, overlap)
+            else:
+                decision = KeyframeDecision(
+                    True,
+                    reason,
+                    float(np.linalg.norm(T_kf_cam[:3, 3])),
+                    rotation_deg(T_kf_cam[:3, :3]),
+                    estimate_overlap(kf.frame.depth, kf.frame.K, np.linalg.inv(T_kf_cam)),
+                )
+            T_world_base = T_world_cam @ np.linalg.inv(T_base_cam)
+
+        if decision.is_keyframe:
+            self._kf = _Keyframe(rig.stamp, frame, T_world_cam, h, T_odom_base)
+            self.stats.keyframes += 1
+        self._last_stamp = rig.stamp
+        self._prev = _Keyframe(rig.stamp, frame, T_world_cam, h, T_odom_base)
+        self.stats.accepted += 1
+        self._prune_odometry()
+        return TrackResult(
+            stamp=rig.stamp,
+            T_world_base=T_world_base,
+            T_world_cam=self.T_world_cams(T_world_base, h),
+            keyframe=decision,
+            segment=self.stats.segments,
+            source=source,
+            loss_reason=loss,
+            inlier_ratio=inliers,
+        )
+
+    def _estimate(
+        self, src: VoFrame, T_kf_src: np.ndarray, frame: VoFrame, T_kf_cam_wheel: np.ndarray | None
+    ) -> tuple[np.ndarray | None, str | None, float, float]:
+        """VO from ``src`` (at ``T_kf_src`` in the keyframe's optical frame) to ``frame``: returns
+        (T_kf_cam or None, loss reason or None, inlier ratio, overlap of src with frame)."""
+        assert self._vo is not None
+        est = self._vo.estimate(src, frame)
+        T_kf_cam = None if est.T_dst_src is None else T_kf_src @ np.linalg.inv(est.T_dst_src)
+        loss = self._loss_reason(est.T_dst_src is None, est.inlier_ratio, T_kf_cam, T_kf_cam_wheel)
+        return T_kf_cam, loss, est.inlier_ratio, est.overlap
+
+    def _loss_reason(
+        self, failed: bool, inliers: float, T_kf_cam: np.ndarray | None, T_kf_cam_wheel: np.ndarray | None
+    ) -> str | None:
+        s = self.settings
+        if failed or T_kf_cam is None:
+            return "vo_failed"
+        if inliers < s.min_inlier_ratio:
+            return "too_few_inliers"
+        if (
+            np.linalg.norm(T_kf_cam[:3, 3]) > s.max_step_translation_m
+            or rotation_deg(T_kf_cam[:3, :3]) > s.max_step_rotation_deg
+        ):
+            return "implausible_motion"
+        if T_kf_cam_wheel is not None:
+            D = np.linalg.inv(T_kf_cam_wheel) @ T_kf_cam
+            t_wheel = np.linalg.norm(T_kf_cam_wheel[:3, 3])
+            r_wheel = rotation_deg(T_kf_cam_wheel[:3, :3])
+            if np.linalg.norm(
+                D[:3, 3]
+            ) > s.wheel_max_translation_diff_m + s.wheel_relative_tolerance * t_wheel or (
+                rotation_deg(D[:3, :3]) > s.wheel_max_rotation_diff_deg + s.wheel_relative_tolerance * r_wheel
+            ):
+                return "disagrees_with_wheel_odometry"
+        return None
