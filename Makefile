@@ -21,7 +21,7 @@ demo: setup
 	$(BIN)/legs sim demo --scene kitchen --out demo_out
 
 bench: setup
-	$(BIN)/python -m pytest -m slow benchmarks
+	$(BIN)/python -m pytest -m slow -s tests benchmarks
 
 clean:
 	rm -rf $(VENV) demo_out .pytest_cache .ruff_cache
