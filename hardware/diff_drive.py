@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from hardware.config import RobotConfig
 
 _INT32_SPAN = 1 << 32
@@ -64,6 +66,15 @@ def int32_delta(new: int, old: int) -> int:
 def wrap_angle(a: float) -> float:
     """``a`` wrapped to [-pi, pi)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def planar_pose(x: float, y: float, yaw: float) -> np.ndarray:
+    """4x4 pose of a frame at (x, y) on the floor with heading ``yaw`` (rad) about z."""
+    T = np.eye(4)
+    c, s = math.cos(yaw), math.sin(yaw)
+    T[:2, :2] = [[c, -s], [s, c]]
+    T[:2, 3] = (x, y)
+    return T
 
 
 class WheelOdometry:

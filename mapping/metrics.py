@@ -78,11 +78,13 @@ def ate(est: np.ndarray, ref: np.ndarray, sim3: bool = False) -> tuple[ErrorStat
     return ErrorStats.of(err), align
 
 
-def _rotation_angle(R: np.ndarray) -> np.ndarray:
-    """Angles (rad) of a stack of (N, 3, 3) rotations (atan2 form: exact near zero, unlike arccos)."""
-    axis = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
-    cos = (np.trace(R, axis1=1, axis2=2) - 1.0) / 2.0
-    return np.arctan2(0.5 * np.linalg.norm(axis, axis=1), cos)
+def rotation_angle(R: np.ndarray) -> np.ndarray:
+    """Angles (rad) of (..., 3, 3) rotations (atan2 form: exact near zero, unlike arccos)."""
+    axis = np.stack(
+        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], axis=-1
+    )
+    cos = (np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0
+    return np.arctan2(0.5 * np.linalg.norm(axis, axis=-1), cos)
 
 
 def rpe(est: np.ndarray, ref: np.ndarray, delta: int = 1) -> tuple[ErrorStats, ErrorStats]:
@@ -94,4 +96,4 @@ def rpe(est: np.ndarray, ref: np.ndarray, delta: int = 1) -> tuple[ErrorStats, E
     d_ref = np.linalg.inv(ref[:-delta]) @ ref[delta:]
     E = np.linalg.inv(d_ref) @ d_est
     t_err = np.linalg.norm(E[:, :3, 3], axis=1)
-    return ErrorStats.of(t_err), ErrorStats.of(np.degrees(_rotation_angle(E[:, :3, :3])))
+    return ErrorStats.of(t_err), ErrorStats.of(np.degrees(rotation_angle(E[:, :3, :3])))

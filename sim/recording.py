@@ -20,6 +20,7 @@ import yaml
 
 from hardware.bag import BagWriter
 from hardware.config import RobotConfig
+from hardware.diff_drive import planar_pose
 from hardware.errors import HardwareFault
 from hardware.interfaces import RigFrames
 from sim.camera_rig import RigTruth
@@ -52,14 +53,6 @@ def prepare_out_dir(out: Path) -> None:
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise FileExistsError(f"output folder {out} exists and is not empty; choose another --out")
     out.mkdir(parents=True, exist_ok=True)
-
-
-def _pose_matrix(x: float, y: float, yaw: float) -> np.ndarray:
-    T = np.eye(4)
-    c, s = np.cos(yaw), np.sin(yaw)
-    T[:2, :2] = [[c, -s], [s, c]]
-    T[:2, 3] = [x, y]
-    return T
 
 
 def record(
@@ -117,7 +110,7 @@ def record(
                 frames, truth = robot.rig.capture_with_truth()
                 render_s.append(time.perf_counter() - t0)
                 bag.write_rig(frames)
-                gt.write_pose("/ground_truth/base_link", frames.stamp, _pose_matrix(*truth.base_pose))
+                gt.write_pose("/ground_truth/base_link", frames.stamp, planar_pose(*truth.base_pose))
                 for name, T in truth.T_world_cam.items():
                     gt.write_pose(f"/ground_truth/{name}/pose", frames.stamp, T)
                 summary.captures += 1

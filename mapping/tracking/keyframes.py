@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hardware.config import KeyframePolicy as KeyframePolicyConfig
+from mapping.metrics import rotation_angle
 
 
 @dataclass(frozen=True)
@@ -70,8 +71,7 @@ class KeyframeDecision:
 
 def rotation_deg(R: np.ndarray) -> float:
     """Angle of a (3, 3) rotation in degrees."""
-    axis = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    return float(np.degrees(np.arctan2(0.5 * np.linalg.norm(axis), (np.trace(R) - 1.0) / 2.0)))
+    return float(np.degrees(rotation_angle(R)))
 
 
 class KeyframeSelector:

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hardware.config import RobotConfig
+from hardware.diff_drive import planar_pose
 from hardware.interfaces import CameraFrame, Odometry, RigFrames
 from mapping.tracking.keyframes import KeyframeDecision, KeyframeSelector, estimate_overlap, rotation_deg
 from mapping.tracking.rgbd_odometry import RgbdOdometry, VoFrame
@@ -80,14 +81,6 @@ class TrackerStats:
     lost: Counter[str] = field(default_factory=Counter)
 
 
-def _planar(x: float, y: float, yaw: float) -> np.ndarray:
-    T = np.eye(4)
-    c, s = np.cos(yaw), np.sin(yaw)
-    T[:2, :2] = [[c, -s], [s, c]]
-    T[:2, 3] = (x, y)
-    return T
-
-
 @dataclass(frozen=True)
 class _Keyframe:
     stamp: float
@@ -140,13 +133,13 @@ class Tracker:
                 return None
             w = (stamp - a.stamp) / (b.stamp - a.stamp)
             dyaw = np.arctan2(np.sin(b.yaw - a.yaw), np.cos(b.yaw - a.yaw))
-            return _planar(a.x + w * (b.x - a.x), a.y + w * (b.y - a.y), a.yaw + w * dyaw)
+            return planar_pose(a.x + w * (b.x - a.x), a.y + w * (b.y - a.y), a.yaw + w * dyaw)
         o = self._odo[0] if i == 0 else self._odo[-1]
         dt = stamp - o.stamp
         if abs(dt) > gap:
             return None
         heading = o.yaw + 0.5 * o.omega * dt  # midpoint rule for a constant-(v, omega) arc
-        return _planar(
+        return planar_pose(
             o.x + o.v * dt * np.cos(heading), o.y + o.v * dt * np.sin(heading), o.yaw + o.omega * dt
         )
 
