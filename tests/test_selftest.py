@@ -28,13 +28,20 @@ def _own_threads() -> list[str]:
     return [t.name for t in threading.enumerate() if t.name.startswith(OWN_THREADS)]
 
 
-def test_sim_selftest_passes_and_reports_figures(capsys, robot_cfg):
-    code = main(["hw", "selftest", "--sim", "--json", "--square-side", "0.3"])
-    out = capsys.readouterr()
-    report = json.loads(out.out)
+def test_sim_selftest_passes_and_reports_figures(robot_cfg):
+    # A fresh process, as an operator runs it: a long test session's heap and leftover worker threads
+    # (garbage-collection pauses, torch pools) must not eat into the 300 ms heartbeat budget.
+    r = subprocess.run(
+        [sys.executable, "-m", "skills", "hw", "selftest", "--sim", "--json", "--square-side", "0.3"],
+        capture_output=True,
+        text=True,
+        timeout=240,
+        cwd=Path(__file__).resolve().parent.parent,
+    )
+    report = json.loads(r.stdout)
     checks = {c["name"]: c for c in report["checks"]}
     failed = {n: c["detail"] for n, c in checks.items() if not c["passed"]}
-    assert code == 0 and report["passed"] and failed == {}
+    assert r.returncode == 0 and report["passed"] and failed == {}, failed
     expected = {"base.enable", "base.square", "base.watchdog", "base.estop", "base.protocol"}
     expected |= {f"base.fault.{f}" for f in selftest.BASE_FAULTS}
     expected |= {"torso.home", "torso.range"} | {f"torso.fault.{f}" for f in selftest.TORSO_FAULTS}
@@ -51,8 +58,7 @@ def test_sim_selftest_passes_and_reports_figures(capsys, robot_cfg):
     assert checks["base.enable"]["sdo_transfers"] > 30 and checks["base.enable"]["pdo_round_trip_ms_max"] > 0
     assert checks["base.square"]["odometry_vs_truth_m"] < 0.01
     assert checks["base.protocol"]["protocol_errors"] == 0
-    assert "PASS base.enable" in out.err  # progress goes to stderr when stdout carries JSON
-    assert _own_threads() == []
+    assert "PASS base.enable" in r.stderr  # progress goes to stderr when stdout carries JSON
 
 
 def test_a_failing_check_is_reported_and_everything_is_closed(capsys, robot_cfg, monkeypatch):
