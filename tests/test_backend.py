@@ -6,6 +6,7 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 import pytest
+from synthetic_room import ray_cast_room
 
 from mapping.backend import (
     Backend,
@@ -104,22 +105,15 @@ def test_wrong_loop_closure_is_gated_out_or_down_weighted():
 # --- geometric verification on rendered images -------------------------------------------------
 H, W = 240, 320
 K_SYN = np.array([[240.0, 0.0, 159.5], [0.0, 240.0, 119.5], [0.0, 0.0, 1.0]])
-ROOM_LO, ROOM_HI = np.array([-3.0, -2.5, 0.0]), np.array([3.5, 2.5, 2.6])
 
 
 def render_room(T_world_cam: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """Ray-cast a box room whose walls carry random 8 cm blocks: rgb (H, W, 3) uint8, depth (H, W)."""
-    v, u = np.mgrid[0:H, 0:W].astype(float)
-    d = np.stack([(u - K_SYN[0, 2]) / K_SYN[0, 0], (v - K_SYN[1, 2]) / K_SYN[1, 1], np.ones_like(u)], -1)
-    d = d @ T_world_cam[:3, :3].T
-    o = T_world_cam[:3, 3]
-    with np.errstate(divide="ignore"):
-        t_axis = np.where(d > 0, (ROOM_HI - o) / d, (ROOM_LO - o) / d)
-    t = np.min(np.where(np.isfinite(t_axis), t_axis, np.inf), axis=-1)
-    cells = np.floor((o + t[..., None] * d) / 0.08).astype(np.int64)
+    p, depth = ray_cast_room(T_world_cam, K_SYN, W, H)
+    cells = np.floor(p / 0.08).astype(np.int64)
     h = (cells[..., 0] * 73856093) ^ (cells[..., 1] * 19349663) ^ (cells[..., 2] * 83492791) ^ seed
     gray = (np.random.default_rng(seed).integers(0, 255, 4096)[h % 4096]).astype(np.uint8)
-    return np.repeat(gray[..., None], 3, axis=2), t.astype(np.float32)
+    return np.repeat(gray[..., None], 3, axis=2), depth
 
 
 def cam_pose(xyz, yaw: float) -> np.ndarray:

@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from synthetic_room import ray_cast_room
 
 from hardware.config import KeyframePolicy, rpy_to_matrix
 from hardware.interfaces import CameraFrame, Odometry, RigFrames
@@ -16,7 +17,6 @@ from mapping.tracking.keyframes import rotation_deg
 
 H, W = 120, 160
 K_SYN = np.array([[120.0, 0.0, 79.5], [0.0, 120.0, 59.5], [0.0, 0.0, 1.0]])
-ROOM_LO, ROOM_HI = np.array([-3.0, -2.5, 0.0]), np.array([3.5, 2.5, 2.6])
 _rng = np.random.default_rng(7)
 _FREQ = _rng.uniform(-14.0, 14.0, size=(12, 3))
 _PHASE = _rng.uniform(0, 2 * np.pi, size=12)
@@ -24,19 +24,12 @@ _PHASE = _rng.uniform(0, 2 * np.pi, size=12)
 
 def render_room(T_world_cam: np.ndarray, texture_seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Ray-cast the inside of a textured box room: rgb (H, W, 3) uint8, depth (H, W) float32 m."""
-    v, u = np.mgrid[0:H, 0:W].astype(float)
-    d_cam = np.stack([(u - K_SYN[0, 2]) / K_SYN[0, 0], (v - K_SYN[1, 2]) / K_SYN[1, 1], np.ones_like(u)], -1)
-    d = d_cam @ T_world_cam[:3, :3].T
-    o = T_world_cam[:3, 3]
-    with np.errstate(divide="ignore"):
-        t_axis = np.where(d > 0, (ROOM_HI - o) / d, (ROOM_LO - o) / d)
-    t = np.min(np.where(np.isfinite(t_axis), t_axis, np.inf), axis=-1)  # depth: d_cam has z = 1
-    p = o + t[..., None] * d
+    p, depth = ray_cast_room(T_world_cam, K_SYN, W, H)
     freq = _FREQ if texture_seed == 0 else np.random.default_rng(texture_seed).uniform(-14, 14, (12, 3))
     tex = np.sin(p @ freq.T + _PHASE).sum(-1)
     gray = np.clip(128 + 30 * tex, 0, 255)
     rgb = np.stack([gray, 0.9 * gray + 10, 0.8 * gray + 20], -1).astype(np.uint8)
-    return rgb, t.astype(np.float32)
+    return rgb, depth
 
 
 def pose(xyz=(0.0, 0.0, 1.2), rpy=(0.0, 0.0, 0.0)) -> np.ndarray:
