@@ -6,11 +6,12 @@ cd "$(dirname "$0")/.."
 
 VENV=.venv
 STAMP=$VENV/.setup-stamp
-APT_PACKAGES=(libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0 libglx-mesa0 libgles2)
+APT_PACKAGES=(libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0 libglx-mesa0 libgles2 espeak-ng)
 
 log() { printf '[setup] %s\n' "$*"; }
 
-# --- system packages: headless GL for MuJoCo (EGL on Mesa's llvmpipe when there is no GPU) ---
+# --- system packages: headless GL for MuJoCo (EGL on Mesa's llvmpipe when there is no GPU); espeak-ng
+#     synthesizes spoken commands for the voice tests ---
 missing=()
 for p in "${APT_PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
