@@ -85,6 +85,18 @@ mapping:
   seeds_per_keyframe: 500
   max_gaussians: 300000
 
+language:
+  encoder: compact             # compact: bundled sim-trained CNN + MiniLM (CPU); clip: OpenCLIP ViT-B/16 (GPU)
+  clip_model: laion/CLIP-ViT-B-16-laion2B-s34B-b88K   # Hugging Face id (transformers format), from the local cache
+  clip_path: null              # or a local folder with the CLIP weights; wins over clip_model
+  compact_weights: null        # null: the weights bundled with the project
+  crop_pyramid: {n_scales: 7, min_scale: 0.10, max_scale: 0.45}   # fractions of the image height (LEGS)
+  negatives: [object, things, stuff, texture]                       # LERF canonical negatives
+  query_scales: 30             # scale search: linspace(0, max_query_scale, query_scales)
+  max_query_scale: 1.5
+  pixel_fraction: 0.25         # share of pixels whose field output is supervised per step (LEGS)
+  found_threshold: 0.55        # relevancy under this is NOT_FOUND
+
 navigation:
   grid_resolution_m: 0.05
   obstacle_band_m: [0.10, 1.80]

@@ -224,6 +224,31 @@ class Navigation(_Strict):
         return self
 
 
+class CropPyramid(_Strict):
+    n_scales: Annotated[int, Field(ge=1)]
+    min_scale: Annotated[float, Field(gt=0, le=1)]
+    max_scale: Annotated[float, Field(gt=0, le=1)]
+
+    @model_validator(mode="after")
+    def _ordered(self) -> CropPyramid:
+        if self.min_scale > self.max_scale:
+            raise ValueError(f"min_scale {self.min_scale} must not exceed max_scale {self.max_scale}")
+        return self
+
+
+class Language(_Strict):
+    encoder: Literal["compact", "clip"]
+    clip_model: str
+    clip_path: str | None
+    compact_weights: str | None
+    crop_pyramid: CropPyramid
+    negatives: Annotated[list[str], Field(min_length=1)]
+    query_scales: Annotated[int, Field(ge=1)]
+    max_query_scale: PosFloat
+    pixel_fraction: Annotated[float, Field(gt=0, le=1)]
+    found_threshold: Annotated[float, Field(ge=0, le=1)]
+
+
 class RobotInfo(_Strict):
     name: str
 
@@ -237,6 +262,7 @@ class RobotConfig(_Strict):
     torso: Torso
     hardware: Hardware
     mapping: Mapping
+    language: Language
     navigation: Navigation
 
     @model_validator(mode="after")
