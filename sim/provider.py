@@ -1,0 +1,156 @@
+"""The ``sim`` robot provider (entry point ``legs.robots: sim``) and its evaluation hooks.
+
+The session hands the robot software only the hardware interfaces (``base``, ``torso``, ``rig``).
+Everything else here reads ground truth and exists for evaluation and reports: the true base
+trajectory, sampled on a background thread, and :meth:`SimSession.evaluate_goal`, which measures
+where the robot ended up relative to the object a query names.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+
+from hardware.config import RobotConfig
+from hardware.interfaces import Base, CameraRig, Torso
+from sim.camera_rig import DepthNoise
+from sim.ground_truth import object_boxes_3d
+from sim.robot import SimRobot
+from sim.scene import Scene, load_scene
+
+TRAJECTORY_HZ = 10.0
+
+
+def match_object(scene: Scene, query: str) -> str | None:
+    """The scene object a query names: exact name, else the object sharing the most query words
+    (ties or no shared word: None). Evaluation only."""
+    q = query.lower().strip()
+    names = [o.name for o in scene.objects]
+    if q in names:
+        return q
+    words = set(q.replace("-", " ").split())
+    scores = {n: len(words & set(n.replace("-", " ").split())) for n in names}
+    best = max(scores.values(), default=0)
+    winners = [n for n, s in scores.items() if s == best]
+    return winners[0] if best > 0 and len(winners) == 1 else None
+
+
+def floor_distance_to_box(xy: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
+    """Distance in the floor plane from ``xy`` (2,) to the box ``lo``/``hi`` (3,) (0 inside)."""
+    d = np.maximum(np.maximum(lo[:2] - xy, xy - hi[:2]), 0.0)
+    return float(np.hypot(*d))
+
+
+class SimSession:
+    """A started :class:`SimRobot` plus ground-truth bookkeeping; close() stops everything."""
+
+    def __init__(
+        self,
+        cfg: RobotConfig,
+        scene: str | Scene,
+        *,
+        start: tuple[float, float, float] | None = None,
+        downscale: int = 4,
+        depth_noise: DepthNoise | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.scene = scene if isinstance(scene, Scene) else load_scene(scene)
+        self.name = f"sim:{self.scene.name}"
+        self._robot = SimRobot(
+            self.scene, cfg, start=start, downscale=downscale, depth_noise=depth_noise, seed=seed
+        )
+        self._trajectory: list[tuple[float, float, float, float]] = []  # (t, x, y, yaw) true
+        self._stop = threading.Event()
+        self._sampler: threading.Thread | None = None
+
+    # --- what the robot software gets -------------------------------------------------------
+    @property
+    def base(self) -> Base:
+        return self._robot.base
+
+    @property
+    def torso(self) -> Torso:
+        return self._robot.torso
+
+    @property
+    def rig(self) -> CameraRig:
+        return self._robot.rig
+
+    # --- lifecycle ----------------------------------------------------------------------------
+    def start(self) -> SimSession:
+        self._robot.start()
+        self._sampler = threading.Thread(target=self._sample, name="sim-truth", daemon=True)
+        self._sampler.start()
+        return self
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._sampler is not None:
+            self._sampler.join(timeout=2.0)
+        self._robot.close()
+
+    def __enter__(self) -> SimSession:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _sample(self) -> None:
+        while not self._stop.wait(1.0 / TRAJECTORY_HZ):
+            self._trajectory.append((time.monotonic(), *self._robot.world.base_pose()))
+
+    # --- evaluation (ground truth) ------------------------------------------------------------
+    def true_pose(self) -> tuple[float, float, float]:
+        return self._robot.world.base_pose()
+
+    def true_trajectory(self) -> np.ndarray:
+        """(T, 4) rows (t monotonic s, x, y, yaw) of the true base pose, sampled at 10 Hz."""
+        return np.array(self._trajectory, float).reshape(-1, 4)
+
+    def world(self):  # noqa: ANN201 - the SimWorld, for evaluation renders only
+        return self._robot.world
+
+    def evaluate_goal(self, query: str) -> dict:
+        """Where the robot stands relative to the object ``query`` names (ground truth).
+
+        Returns ``{"object", "gt_object_center", "distance_to_object_m", "facing_error_deg",
+        "true_final_pose"}``; the object fields are None when the query names no scene object.
+        """
+        x, y, yaw = self.true_pose()
+        out: dict = {
+            "object": None,
+            "gt_object_center": None,
+            "distance_to_object_m": None,
+            "facing_error_deg": None,
+            "true_final_pose": [x, y, yaw],
+        }
+        name = match_object(self.scene, query)
+        if name is None:
+            return out
+        lo, hi = object_boxes_3d(self.scene)[name]
+        center = (lo + hi) / 2
+        bearing = math.atan2(center[1] - y, center[0] - x)
+        err = (bearing - yaw + math.pi) % (2 * math.pi) - math.pi
+        out.update(
+            object=name,
+            gt_object_center=center.tolist(),
+            distance_to_object_m=floor_distance_to_box(np.array([x, y]), lo, hi),
+            facing_error_deg=abs(math.degrees(err)),
+        )
+        return out
+
+
+def open_robot(
+    cfg: RobotConfig,
+    *,
+    scene: str | Scene,
+    start: tuple[float, float, float] | None = None,
+    downscale: int = 4,
+    depth_noise: DepthNoise | None = None,
+    seed: int = 0,
+) -> SimSession:
+    """Entry point ``legs.robots: sim``: an unstarted :class:`SimSession` (start it with ``with``)."""
+    return SimSession(cfg, scene, start=start, downscale=downscale, depth_noise=depth_noise, seed=seed)

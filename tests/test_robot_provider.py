@@ -1,0 +1,46 @@
+"""The robot provider plugin: robot software opens the simulated robot by name, never by import."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sim.provider import floor_distance_to_box, match_object
+from sim.scene import load_scene
+from skills.robots import open_robot, robot_kinds
+
+
+def test_sim_kind_is_installed_and_unknown_kind_names_the_valid_ones(robot_cfg):
+    assert "sim" in robot_kinds()
+    with pytest.raises(KeyError, match="installed kinds are"):
+        open_robot("warp-drive", robot_cfg)
+
+
+def test_match_object_exact_then_unique_overlap():
+    scene = load_scene("kitchen")
+    assert match_object(scene, "stain remover spray") == "stain remover spray"
+    assert match_object(scene, "the kettle") == "kettle"
+    assert match_object(scene, "spray") is None  # two sprays: ambiguous
+    assert match_object(scene, "volleyball") is None
+
+
+def test_floor_distance_to_box():
+    lo, hi = np.array([1.0, 1.0, 0.0]), np.array([2.0, 2.0, 1.0])
+    assert floor_distance_to_box(np.array([1.5, 1.5]), lo, hi) == 0.0
+    assert floor_distance_to_box(np.array([0.0, 1.5]), lo, hi) == pytest.approx(1.0)
+    assert floor_distance_to_box(np.array([3.0, 3.0]), lo, hi) == pytest.approx(math.sqrt(2))
+
+
+def test_session_exposes_hardware_and_measures_the_goal(robot_cfg):
+    with open_robot("sim", robot_cfg, scene="kitchen", start=(2.0, 2.0, 0.0)) as robot:
+        rig = robot.rig.capture()
+        assert set(rig.frames) == set(robot_cfg.camera_names)
+        assert robot.base.odometry() is not None
+        ev = robot.evaluate_goal("kettle")
+        x, y, _ = ev["true_final_pose"]
+        assert (x, y) == pytest.approx((2.0, 2.0), abs=0.02)
+        assert ev["object"] == "kettle" and ev["distance_to_object_m"] > 0.5
+        assert 0.0 <= ev["facing_error_deg"] <= 180.0
+        assert robot.evaluate_goal("volleyball")["distance_to_object_m"] is None
