@@ -110,8 +110,17 @@ class SimSession:
         """(T, 4) rows (t monotonic s, x, y, yaw) of the true base pose, sampled at 10 Hz."""
         return np.array(self._trajectory, float).reshape(-1, 4)
 
-    def world(self):  # noqa: ANN201 - the SimWorld, for evaluation renders only
-        return self._robot.world
+    def inject_fault(self, device: str, fault: str) -> None:
+        """Make an emulated device fail (tests of the fault paths): ``device`` is "left_drive",
+        "right_drive" or "torso"; ``fault`` a fault name the emulator knows."""
+        emulators = {
+            "left_drive": self._robot.left_drive,
+            "right_drive": self._robot.right_drive,
+            "torso": self._robot.torso_controller,
+        }
+        if device not in emulators:
+            raise KeyError(f"unknown device {device!r}; devices are {sorted(emulators)}")
+        emulators[device].inject_fault(fault)
 
     def evaluate_goal(self, query: str) -> dict:
         """Where the robot stands relative to the object ``query`` names (ground truth).
@@ -151,6 +160,16 @@ def open_robot(
     downscale: int = 4,
     depth_noise: DepthNoise | None = None,
     seed: int = 0,
-) -> SimSession:
-    """Entry point ``legs.robots: sim``: an unstarted :class:`SimSession` (start it with ``with``)."""
-    return SimSession(cfg, scene, start=start, downscale=downscale, depth_noise=depth_noise, seed=seed)
+    separate_process: bool = True,
+):  # noqa: ANN201 - SimSession or RemoteSimSession (same surface)
+    """Entry point ``legs.robots: sim``: an unstarted session (start it with ``with``).
+
+    ``separate_process`` (default) runs the robot in a child process (:mod:`sim.remote`), so the
+    robot software's CPU load cannot delay the emulated drives' real-time traffic.
+    """
+    options = dict(start=start, downscale=downscale, depth_noise=depth_noise, seed=seed)
+    if separate_process:
+        from sim.remote import RemoteSimSession
+
+        return RemoteSimSession(cfg, scene, **options)
+    return SimSession(cfg, scene, **options)

@@ -41,7 +41,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="group", metavar="COMMAND", required=True)
     for ep in sorted(entry_points(group="legs.commands"), key=lambda e: e.name):
-        ep.load()(sub)
+        try:
+            register = ep.load()
+        except Exception as e:  # one broken plugin (e.g. a missing optional dependency) keeps the rest usable
+            print(f"legs: warning: command group {ep.name!r} unavailable: {type(e).__name__}: {e}", file=sys.stderr)
+            continue
+        register(sub)
     return parser
 
 

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
 
+from hardware.errors import HardwareFault
+from hardware.interfaces import DriveState
 from sim.provider import floor_distance_to_box, match_object
 from sim.scene import load_scene
 from skills.robots import open_robot, robot_kinds
@@ -33,8 +36,11 @@ def test_floor_distance_to_box():
     assert floor_distance_to_box(np.array([3.0, 3.0]), lo, hi) == pytest.approx(math.sqrt(2))
 
 
-def test_session_exposes_hardware_and_measures_the_goal(robot_cfg):
-    with open_robot("sim", robot_cfg, scene="kitchen", start=(2.0, 2.0, 0.0)) as robot:
+@pytest.mark.parametrize("separate_process", [True, False])
+def test_session_exposes_hardware_and_measures_the_goal(robot_cfg, separate_process):
+    with open_robot(
+        "sim", robot_cfg, scene="kitchen", start=(2.0, 2.0, 0.0), separate_process=separate_process
+    ) as robot:
         rig = robot.rig.capture()
         assert set(rig.frames) == set(robot_cfg.camera_names)
         assert robot.base.odometry() is not None
@@ -44,3 +50,26 @@ def test_session_exposes_hardware_and_measures_the_goal(robot_cfg):
         assert ev["object"] == "kettle" and ev["distance_to_object_m"] > 0.5
         assert 0.0 <= ev["facing_error_deg"] <= 180.0
         assert robot.evaluate_goal("volleyball")["distance_to_object_m"] is None
+
+
+def test_remote_robot_drives_and_reports_faults_in_the_caller(robot_cfg):
+    """Through the process boundary: commands move the robot, odometry follows, and an injected
+    drive fault surfaces as a HardwareFault in the robot software with the base stopped."""
+    with open_robot("sim", robot_cfg, scene="kitchen", start=(2.0, 2.0, 0.0)) as robot:
+        t_end = time.monotonic() + 1.5
+        while time.monotonic() < t_end:
+            robot.base.command(0.3, 0.0)
+            time.sleep(0.05)
+        robot.base.stop()
+        time.sleep(0.3)
+        odo = robot.base.odometry()
+        x, y, _ = robot.true_pose()
+        assert x - 2.0 == pytest.approx(odo.x, abs=0.03) and odo.x > 0.2
+        robot.inject_fault("left_drive", "drive_fault")
+        with pytest.raises(HardwareFault):
+            for _ in range(40):
+                robot.base.command(0.1, 0.0)
+                time.sleep(0.05)
+        assert robot.base.status().state is DriveState.FAULT
+        with pytest.raises(KeyError, match="devices are"):
+            robot.inject_fault("flux_capacitor", "drive_fault")
