@@ -101,3 +101,33 @@ navigation:
   grid_resolution_m: 0.05
   obstacle_band_m: [0.10, 1.80]
   standoff_m: [0.60, 0.70]
+  standoff_extra_m: 0.25       # no free pose in standoff_m (object deep on a wide surface): try this much farther
+  min_opacity: 0.5             # Gaussians below this opacity (floaters) leave the grid alone
+  extent_sigma: 2.0            # a Gaussian spans mean +- this many std-devs (vertically and in its xy footprint)
+  floor_max_z_m: 0.05          # a Gaussian centred below this is floor, however round (fresh depth seeds)
+  obstacle_splat_radius_m: 0.05  # cap on an obstacle Gaussian's xy footprint (round seeds reach ~0.15 m;
+                               # the footprint inflation closes the gaps between sparse seeds)
+  floor_splat_radius_m: 0.30   # cap on a floor Gaussian's footprint (free evidence; obstacles win over it)
+  trail_free_radius_m: 0.25    # disc around each past robot position marked free (< footprint: pose error)
+  frontier_min_cells: 5        # frontier clusters smaller than this are noise
+  follower:                    # regulated pure pursuit; the base driver enforces base.* limits below it
+    rate_hz: 20.0
+    cruise_speed: 0.4          # m/s (<= base.max_linear_velocity): slow enough for online mapping
+    max_angular_speed: 1.2     # rad/s (<= base.max_angular_velocity)
+    lookahead_m: 0.5
+    turn_in_place_deg: 30.0    # heading error above this: rotate on the spot first (keeps close to the path)
+    regulate_radius_m: 0.9     # slow down on curves tighter than this radius
+    goal_tolerance_m: 0.10
+    yaw_tolerance_deg: 5.0
+    blocked_check_period_s: 0.5   # how often the caller's is_blocked(path_remaining) runs
+
+ros2:                          # hardware/ros2_robot.py and skills/ros2 (docs/ros2.md)
+  domain_id: 42                # explicit ROS_DOMAIN_ID (legs ros2 ... --domain-id overrides)
+  discovery_range: LOCALHOST   # ROS_AUTOMATIC_DISCOVERY_RANGE: LOCALHOST keeps the nodes on this machine;
+                               # SUBNET for a robot + GPU desktop pair
+  camera_rate_hz: 5.0          # rig captures published per second (every camera, RGB + depth + info)
+  odom_rate_hz: 50.0           # /odom (a read of the driver's state)
+  status_rate_hz: 10.0         # /joint_states and /base/status, /torso/status (each a torso serial round trip)
+  map_publish_period_s: 2.0    # Gaussians cloud, occupancy grid, markers
+  frame_timeout_s: 2.0         # the mapper side reports a hardware fault when no capture arrives this long
+  max_query_length: 200        # FindObject goals with longer queries are rejected

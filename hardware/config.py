@@ -210,10 +210,31 @@ class Mapping(_Strict):
     max_gaussians: Annotated[int, Field(ge=1)]
 
 
+class Follower(_Strict):
+    rate_hz: PosFloat
+    cruise_speed: PosFloat
+    max_angular_speed: PosFloat
+    lookahead_m: PosFloat
+    turn_in_place_deg: Annotated[float, Field(gt=0, le=180)]
+    regulate_radius_m: PosFloat
+    goal_tolerance_m: PosFloat
+    yaw_tolerance_deg: Annotated[float, Field(gt=0, le=180)]
+    blocked_check_period_s: PosFloat
+
+
 class Navigation(_Strict):
     grid_resolution_m: PosFloat
     obstacle_band_m: tuple[NonNegFloat, PosFloat]
     standoff_m: tuple[PosFloat, PosFloat]
+    standoff_extra_m: NonNegFloat
+    min_opacity: Annotated[float, Field(ge=0, le=1)]
+    extent_sigma: PosFloat
+    floor_max_z_m: NonNegFloat
+    obstacle_splat_radius_m: PosFloat
+    floor_splat_radius_m: PosFloat
+    trail_free_radius_m: PosFloat
+    frontier_min_cells: Annotated[int, Field(ge=1)]
+    follower: Follower
 
     @model_validator(mode="after")
     def _ordered(self) -> Navigation:
@@ -221,6 +242,11 @@ class Navigation(_Strict):
             lo, hi = getattr(self, key)
             if lo >= hi:
                 raise ValueError(f"{key}: lower bound {lo} must be below upper bound {hi}")
+        if self.floor_max_z_m >= self.obstacle_band_m[0]:
+            raise ValueError(
+                f"floor_max_z_m ({self.floor_max_z_m}) must be below obstacle_band_m's lower bound "
+                f"({self.obstacle_band_m[0]})"
+            )
         return self
 
 
@@ -249,6 +275,19 @@ class Language(_Strict):
     found_threshold: Annotated[float, Field(ge=0, le=1)]
 
 
+class Ros2(_Strict):
+    """ROS 2 nodes (hardware/ros2_robot.py, skills/ros2): privacy defaults and publishing rates."""
+
+    domain_id: Annotated[int, Field(ge=0, le=101)]  # 0-101: the DDS ports stay out of Linux's ephemeral range
+    discovery_range: Literal["LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT"]
+    camera_rate_hz: PosFloat
+    odom_rate_hz: PosFloat
+    status_rate_hz: PosFloat
+    map_publish_period_s: PosFloat
+    frame_timeout_s: PosFloat
+    max_query_length: Annotated[int, Field(ge=1)]
+
+
 class RobotInfo(_Strict):
     name: str
 
@@ -264,6 +303,7 @@ class RobotConfig(_Strict):
     mapping: Mapping
     language: Language
     navigation: Navigation
+    ros2: Ros2
 
     @model_validator(mode="after")
     def _cross_checks(self) -> RobotConfig:
@@ -279,6 +319,17 @@ class RobotConfig(_Strict):
         if self.camera(self.mapping.tracking_camera).role != "tracking":
             raise ValueError(
                 f"mapping.tracking_camera: camera {self.mapping.tracking_camera!r} has role 'mapping'"
+            )
+        f = self.navigation.follower
+        if f.cruise_speed > self.base.max_linear_velocity:
+            raise ValueError(
+                f"navigation.follower.cruise_speed ({f.cruise_speed}) exceeds base.max_linear_velocity "
+                f"({self.base.max_linear_velocity})"
+            )
+        if f.max_angular_speed > self.base.max_angular_velocity:
+            raise ValueError(
+                f"navigation.follower.max_angular_speed ({f.max_angular_speed}) exceeds "
+                f"base.max_angular_velocity ({self.base.max_angular_velocity})"
             )
         return self
 

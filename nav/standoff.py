@@ -1,0 +1,115 @@
+"""Standoff goal: where the robot should stop to look at an object.
+
+Candidates lie on rings ``navigation.standoff_m`` around the object's xy (every 5 degrees, three
+radii across the band), facing the object; when none of them qualifies (an object in the middle of a
+wide island is farther than the band from any place the footprint fits), rings every cell out to
+``standoff_extra_m`` beyond the band are tried. A candidate must be free in the inflated grid (the whole
+footprint fits) and have a clear line of sight: the raw-grid ray from the candidate to the object
+may cross no occupied cell except the run of non-free cells that holds the object itself (the object
+and the counter or shelf it stands on; the cameras look over it). Unknown cells do not block the
+line of sight (the arrival check looks again). Among the rest, poses reachable from the robot (same
+8-connected free region of the inflated grid as the robot, or as the nearest free cell to it) win,
+then the shortest straight-line distance from the robot.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from hardware.config import Navigation
+from nav.occupancy import FREE, OCCUPIED, OccupancyGrid
+
+_ANGLE_STEP_DEG = 5.0
+_N_RADII = 3
+_LOS_GAP_M = 0.2  # holes up to this wide in obstacle cells belong to the obstacle (line of sight)
+
+
+def standoff_candidates(object_xy: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """(C, 3) poses (x, y, yaw) on rings of ``radii`` (m) around ``object_xy`` (2,), each facing it."""
+    ang = np.deg2rad(np.arange(0.0, 360.0, _ANGLE_STEP_DEG))
+    r, a = (m.ravel() for m in np.meshgrid(radii, ang, indexing="ij"))
+    x = object_xy[0] + r * np.cos(a)
+    y = object_xy[1] + r * np.sin(a)
+    yaw = np.arctan2(object_xy[1] - y, object_xy[0] - x)
+    return np.stack([x, y, yaw], axis=1)
+
+
+def line_of_sight(raw: OccupancyGrid, poses_xy: np.ndarray, object_xy: np.ndarray) -> np.ndarray:
+    """(C,) bool: the ray pose -> object (sampled every half cell on ``raw``) crosses no occupied cell
+    outside the object's own run (the non-free cells contiguous with the object end).
+
+    Obstacle cells from sparse Gaussians have holes (floor evidence shows through a counter), so
+    the occupied mask is first closed over gaps up to ``_LOS_GAP_M``: the counter under an object
+    stays one run, while a wall that far from the object still blocks.
+    """
+    poses_xy = np.asarray(poses_xy, float).reshape(-1, 2)
+    occupied = (raw.data == OCCUPIED).astype(np.uint8)
+    r = max(1, math.ceil(_LOS_GAP_M / 2 / raw.resolution))
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    closed = cv2.morphologyEx(occupied, cv2.MORPH_CLOSE, kernel).astype(bool)
+    length = np.linalg.norm(poses_xy - object_xy, axis=1).max(initial=0.0)
+    k = max(2, math.ceil(length / (raw.resolution / 2)) + 1)
+    t = np.linspace(0.0, 1.0, k)  # 0 = object, 1 = pose
+    pts = object_xy + (poses_xy[:, None, :] - object_xy) * t[None, :, None]  # (C, K, 2)
+    rc = raw.world_to_cell(pts)
+    inside = raw.in_bounds(rc)
+    rr, cc = np.where(inside, rc[..., 0], 0), np.where(inside, rc[..., 1], 0)
+    blocked = inside & closed[rr, cc]
+    free = inside & (raw.data[rr, cc] == FREE) & ~blocked
+    # Everything from the first free sample (walking away from the object) must be unblocked.
+    past_object = np.cumsum(free, axis=1) > 0
+    return ~(blocked & past_object).any(axis=1)
+
+
+def standoff_goal(
+    inflated: OccupancyGrid,
+    raw: OccupancyGrid,
+    object_xyz: np.ndarray,
+    robot_xy: np.ndarray,
+    nav_cfg: Navigation,
+) -> tuple[float, float, float] | None:
+    """Best standoff pose (x, y, yaw) for the object at ``object_xyz`` (3,) map frame, for a robot at
+    ``robot_xy`` (2,); None when no candidate is free with a line of sight."""
+    obj = np.asarray(object_xyz, float).reshape(-1)[:2]
+    robot = np.asarray(robot_xy, float).reshape(2)
+    if not (np.isfinite(obj).all() and np.isfinite(robot).all()):
+        raise ValueError(f"object {obj.tolist()} and robot {robot.tolist()} positions must be finite")
+    lo, hi = nav_cfg.standoff_m
+    # The band first; if nothing there is free (an object deep on a wide counter), farther rings.
+    step = inflated.resolution
+    farther = np.arange(hi + step, hi + nav_cfg.standoff_extra_m + 1e-9, step)
+    for radii in (np.linspace(lo, hi, _N_RADII), farther):
+        cand = standoff_candidates(obj, radii)
+        cand = cand[inflated.values_at(cand[:, :2]) == FREE]
+        cand = cand[line_of_sight(raw, cand[:, :2], obj)]
+        if len(cand):
+            break
+    else:
+        return None
+
+    free = inflated.data == FREE
+    _, labels = cv2.connectedComponents(free.astype(np.uint8), connectivity=8)
+    rc = inflated.world_to_cell(cand[:, :2])
+    cand_label = labels[rc[:, 0], rc[:, 1]]
+    robot_label = _robot_region(inflated, labels, free, robot)
+    unreachable = cand_label != robot_label
+    dist = np.linalg.norm(cand[:, :2] - robot, axis=1)
+    best = np.lexsort((dist, unreachable))[0]
+    x, y, yaw = cand[best]
+    return float(x), float(y), float(yaw)
+
+
+def _robot_region(grid: OccupancyGrid, labels: np.ndarray, free: np.ndarray, robot: np.ndarray) -> int:
+    """Label of the free region the robot is in, or of the free cell nearest to it (it may stand in
+    the inflation zone); -1 when the grid has no free cell."""
+    rc = grid.world_to_cell(robot)
+    if grid.in_bounds(rc) and free[rc[0], rc[1]]:
+        return int(labels[rc[0], rc[1]])
+    cells = np.argwhere(free)
+    if len(cells) == 0:
+        return -1
+    nearest = cells[np.argmin(((grid.cell_to_world(cells) - robot) ** 2).sum(axis=1))]
+    return int(labels[nearest[0], nearest[1]])
