@@ -1,0 +1,315 @@
+"""Render training crops in the simulator and train the compact encoder (image CNN + text projection).
+
+    nice -n 10 .venv/bin/python scripts/train_compact_encoder.py \
+        --out mapping/language/encoders/weights/compact_v1.safetensors
+
+Steps: (1) render random views of all four scenes and cut labelled crops (:mod:`sim.crops`);
+(2) embed every class's training texts once with the frozen MiniLM; (3) train the image tower and
+the text projection with a CLIP-style symmetric InfoNCE loss over all classes (one text sampled per
+class per step), the projection kept near the identity so that unseen phrasings (the evaluation
+queries are object names, never training texts) keep MiniLM's neighbourhoods; (4) evaluate on the
+crops of held-out views: retrieval of the object's scene name among the scene's queried names, and
+LERF relevancy against the canonical negatives. Writes the weights and ``<out>.json`` (metrics).
+Everything is seeded; re-running with the same arguments reproduces the data and the schedule.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from hardware.config import load_robot_config  # noqa: E402
+from mapping.language.encoders.compact import (  # noqa: E402
+    INPUT_SIZE,
+    MINILM_DIM,
+    ImageTower,
+    load_minilm,
+    save_weights,
+)
+from sim.crops import GENERIC_KEY, GENERIC_PHRASES, CropSet, build_classes, concat, render_crops  # noqa: E402
+from sim.scene import REQUIRED_OBJECTS, load_scene, scene_names  # noqa: E402
+
+LERF_TEMPERATURE = 10.0
+
+
+def log(msg: str) -> None:
+    print(f"[{time.strftime('%H:%M:%S')}] {msg}", flush=True)
+
+
+def augment(x: torch.Tensor, g: torch.Generator) -> torch.Tensor:
+    """Photometric and flip augmentation of a batch (B, 3, S, S) in [0, 1]: lighting and white balance
+    beyond what the rendered light changes cover, and sensor noise."""
+    B = x.shape[0]
+    flip = torch.rand(B, generator=g) < 0.5
+    x = torch.where(flip.view(B, 1, 1, 1), x.flip(3), x)
+    gain = torch.empty(B, 1, 1, 1).uniform_(0.7, 1.3, generator=g)
+    wb = torch.empty(B, 3, 1, 1).uniform_(0.9, 1.1, generator=g)
+    mean = x.mean(dim=(1, 2, 3), keepdim=True)
+    contrast = torch.empty(B, 1, 1, 1).uniform_(0.75, 1.25, generator=g)
+    x = (x - mean) * contrast + mean
+    x = x * gain * wb + torch.randn(x.shape, generator=g) * 0.02
+    return x.clamp_(0, 1)
+
+
+def to_tensor(images: np.ndarray) -> torch.Tensor:
+    return torch.from_numpy(images).permute(0, 3, 1, 2).float().div_(255.0)
+
+
+def class_text_matrix(text_emb: torch.Tensor, proj: torch.Tensor, text_idx: list[list[int]], pick=None):
+    """(C, D) normalised class embeddings: one sampled text per class (``pick``) or the class mean."""
+    z = F.normalize(text_emb @ proj.T, dim=-1)
+    if pick is None:
+        return F.normalize(torch.stack([z[i].mean(0) for i in text_idx]), dim=-1)
+    return z[pick]
+
+
+def relevancy(img: torch.Tensor, q: torch.Tensor, neg: torch.Tensor) -> torch.Tensor:
+    """LERF relevancy: min over negatives of softmax(T [img.q, img.neg_i])_0. img (N, D), q (Q, D),
+    neg (K, D) -> (N, Q)."""
+    sq = (img @ q.T).unsqueeze(-1)  # (N, Q, 1)
+    sn = (img @ neg.T).unsqueeze(1)  # (N, 1, K)
+    p = torch.sigmoid(LERF_TEMPERATURE * (sq - sn))  # 2-way softmax, first entry
+    return p.min(dim=-1).values
+
+
+def evaluate(model, proj, minilm, data: CropSet, classes, scenes) -> dict:
+    """Held-out metrics (see the module docstring), per scene and overall."""
+    model.eval()
+    with torch.inference_mode():
+        feats = []
+        for i in range(0, len(data.label), 1024):
+            feats.append(F.normalize(model(to_tensor(data.images[i : i + 1024])), dim=-1))
+        img = torch.cat(feats)
+
+        def enc(texts):
+            e = minilm.encode(texts, convert_to_tensor=True, normalize_embeddings=True).float()
+            return F.normalize(e @ proj.T, dim=-1)
+
+        neg = enc(list(GENERIC_PHRASES))
+        out: dict = {"scenes": {}}
+        tot = {"n": 0, "top1": 0, "rel": 0, "bg_n": 0, "bg_ok": 0}
+        for si, scene in enumerate(scenes):
+            names = REQUIRED_OBJECTS[scene.name]
+            q = enc(names)
+            key_to_q = {c.key: names.index(c.query) for c in classes if c.query in names}
+            cls_q = torch.tensor([key_to_q.get(c.key, -1) for c in classes])
+            m = torch.from_numpy(data.scene == si)
+            qi = cls_q[torch.from_numpy(data.label)]
+            obj = m & (qi >= 0)
+            sims = img[obj] @ q.T
+            top1 = (sims.argmax(1) == qi[obj]).float()
+            rel = relevancy(img[obj], q, neg)
+            rel_ok = (rel[torch.arange(len(rel)), qi[obj]] > 0.5).float()
+            bg = m & torch.from_numpy(data.generic)
+            bg_rel = relevancy(img[bg], q, neg).max(1).values
+            per_obj = {
+                n: float(top1[qi[obj] == j].mean()) for j, n in enumerate(names) if (qi[obj] == j).any()
+            }
+            out["scenes"][scene.name] = {
+                "object_crops": int(obj.sum()),
+                "name_top1": float(top1.mean()),
+                "name_relevancy_gt_0.5": float(rel_ok.mean()),
+                "background_crops": int(bg.sum()),
+                "background_max_relevancy_lt_0.5": float((bg_rel < 0.5).float().mean()),
+                "name_top1_per_object": per_obj,
+            }
+            tot["n"] += int(obj.sum())
+            tot["top1"] += float(top1.sum())
+            tot["rel"] += float(rel_ok.sum())
+            tot["bg_n"] += int(bg.sum())
+            tot["bg_ok"] += float((bg_rel < 0.5).sum())
+        # Training-task accuracy: the crop's class among all classes (mean of its training texts).
+        texts = [t for c in classes for t in c.texts]
+        z = enc(texts)
+        idx, k = [], 0
+        for c in classes:
+            idx.append(list(range(k, k + len(c.texts))))
+            k += len(c.texts)
+        cm = F.normalize(torch.stack([z[i].mean(0) for i in idx]), dim=-1)
+        pred = (img @ cm.T).argmax(1)
+        out["class_top1_all_classes"] = float((pred == torch.from_numpy(data.label)).float().mean())
+        out["name_top1"] = tot["top1"] / max(tot["n"], 1)
+        out["name_relevancy_gt_0.5"] = tot["rel"] / max(tot["n"], 1)
+        out["background_max_relevancy_lt_0.5"] = tot["bg_ok"] / max(tot["bg_n"], 1)
+        out["object_crops"], out["background_crops"] = tot["n"], tot["bg_n"]
+    model.train()
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", required=True, type=Path, help="weights file to write (.safetensors)")
+    ap.add_argument("--views", type=int, default=600, help="rendered views per scene")
+    ap.add_argument("--heldout", type=float, default=0.15, help="fraction of each scene's views held out")
+    ap.add_argument("--epochs", type=int, default=14)
+    ap.add_argument("--batch", type=int, default=256)
+    ap.add_argument("--lr", type=float, default=3e-3)
+    ap.add_argument(
+        "--proj-reg", type=float, default=1.0, help="weight of ||W - I||^2 on the text projection"
+    )
+    ap.add_argument("--seed", type=int, default=0)
+    # One thread by default: on a shared, oversubscribed CPU two spinning OpenMP threads made a step
+    # 10x slower than one (measured: 6 s vs 0.6 s per batch of 256).
+    ap.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    ap.add_argument(
+        "--data", type=Path, help="cache of the rendered crops (.npz): loaded if present, else written"
+    )
+    args = ap.parse_args(argv)
+    t_start = time.time()
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    robot = load_robot_config()
+    scenes = [load_scene(n) for n in scene_names()]
+    classes = build_classes(scenes)
+    log(f"{len(classes)} classes, {sum(len(c.texts) for c in classes)} training texts")
+
+    if args.data is not None and args.data.is_file():
+        z = np.load(args.data)
+        data = CropSet(**{k: z[k] for k in z.files if k != "scene_names"}, scene_names=list(z["scene_names"]))
+        log(f"loaded {len(data.label)} crops from {args.data}")
+    else:
+        sets = []
+        for i, scene in enumerate(scenes):
+            t0 = time.time()
+            sets.append(
+                render_crops(
+                    scene,
+                    robot,
+                    classes,
+                    args.views,
+                    seed=args.seed * 100 + i,
+                    size=INPUT_SIZE,
+                    heldout_fraction=args.heldout,
+                    view_offset=i * args.views,
+                    progress=lambda k, s=scene.name: log(f"  {s}: {k}/{args.views} views"),
+                )  # fmt: skip
+            )
+            log(f"{scene.name}: {len(sets[-1].label)} crops in {time.time() - t0:.0f} s")
+        data = concat(sets)
+        if args.data is not None:
+            args.data.parent.mkdir(parents=True, exist_ok=True)
+            np.savez(args.data, **{k: v for k, v in vars(data).items()})
+    t_data = time.time() - t_start
+    train, held = data.subset(~data.heldout), data.subset(data.heldout)
+    log(f"crops: {len(train.label)} train, {len(held.label)} held out; data {t_data:.0f} s")
+
+    minilm = load_minilm()
+    texts = [t for c in classes for t in c.texts]
+    text_emb = minilm.encode(texts, convert_to_tensor=True, normalize_embeddings=True).float().clone()
+    text_idx, k = [], 0
+    for c in classes:
+        text_idx.append(list(range(k, k + len(c.texts))))
+        k += len(c.texts)
+    generic = next(i for i, c in enumerate(classes) if c.key == GENERIC_KEY)
+
+    model = ImageTower(MINILM_DIM)
+    proj = torch.nn.Parameter(torch.eye(MINILM_DIM))
+    logit_scale = torch.nn.Parameter(torch.tensor(math.log(1 / 0.07)))
+    opt = torch.optim.AdamW(
+        [
+            {"params": model.parameters(), "weight_decay": 1e-4},
+            {"params": [proj, logit_scale], "weight_decay": 0.0, "lr": args.lr / 10},
+        ],
+        lr=args.lr,
+    )
+    n = len(train.label)
+    steps_per_epoch = n // args.batch
+    total = steps_per_epoch * args.epochs
+    sched = torch.optim.lr_scheduler.OneCycleLR(
+        opt, max_lr=[args.lr, args.lr / 10], total_steps=total, pct_start=0.1
+    )
+    # Class-balanced sampling (weights 1/sqrt(class count)) so that rare objects are seen often enough.
+    counts = np.bincount(train.label, minlength=len(classes)).astype(float)
+    w = 1.0 / np.sqrt(counts[train.label])
+    w /= w.sum()
+    rng = np.random.default_rng(args.seed)
+    g = torch.Generator().manual_seed(args.seed)
+    eye = torch.eye(MINILM_DIM)
+    t_train0 = time.time()
+    step = 0
+    for epoch in range(args.epochs):
+        loss_sum = 0.0
+        for _ in range(steps_per_epoch):
+            b = rng.choice(n, args.batch, p=w)
+            x = augment(to_tensor(train.images[b]), g)
+            lab = torch.from_numpy(train.label[b])
+            gen = torch.from_numpy(train.generic[b])
+            pick = torch.tensor([ti[rng.integers(len(ti))] for ti in text_idx])
+            t = class_text_matrix(text_emb, proj, text_idx, pick)  # (C, D)
+            f = F.normalize(model(x), dim=-1)
+            logits = logit_scale.exp().clamp(max=100) * f @ t.T  # (B, C)
+            target = F.one_hot(lab, len(classes)).float()
+            # Background crops: their region's phrases and the generic phrases are both positives.
+            target[gen] = 0.5 * target[gen] + 0.5 * F.one_hot(torch.tensor(generic), len(classes)).float()
+            loss_i2t = -(target * logits.log_softmax(1)).sum(1).mean()
+            # Text-to-image: each class present in the batch against all crops of the batch.
+            present = target.sum(0) > 0
+            tl = logits.T[present].log_softmax(1)  # (P, B)
+            tp = target.T[present]
+            loss_t2i = -((tp * tl).sum(1) / tp.sum(1)).mean()
+            loss = 0.5 * (loss_i2t + loss_t2i) + args.proj_reg * ((proj - eye) ** 2).sum()
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            sched.step()
+            loss_sum += float(loss.detach())
+            step += 1
+            if step % 50 == 0:
+                el = time.time() - t_train0
+                log(
+                    f"  step {step}/{total} loss {float(loss.detach()):.3f} ({el:.0f} s, "
+                    f"eta {el / step * (total - step):.0f} s)"
+                )
+        ev = evaluate(model, proj.detach(), minilm, held, classes, scenes)
+        log(
+            f"epoch {epoch + 1}/{args.epochs}: loss {loss_sum / steps_per_epoch:.3f}; held out: name top-1 "
+            f"{ev['name_top1']:.3f}, relevancy>0.5 {ev['name_relevancy_gt_0.5']:.3f}, background ok "
+            f"{ev['background_max_relevancy_lt_0.5']:.3f}, class top-1 {ev['class_top1_all_classes']:.3f}"
+        )
+    t_train = time.time() - t_train0
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    save_weights(
+        args.out, model.eval(), proj.detach(), {"seed": str(args.seed), "views_per_scene": str(args.views)}
+    )
+    report = {
+        "weights": args.out.name,
+        "weights_bytes": args.out.stat().st_size,
+        "image_tower_params": sum(p.numel() for p in model.parameters()),
+        "text_projection_params": proj.numel(),
+        "classes": len(classes),
+        "training_texts": len(texts),
+        "train_crops": len(train.label),
+        "heldout_crops": len(held.label),
+        "views_per_scene": args.views,
+        "heldout_fraction": args.heldout,
+        "epochs": args.epochs,
+        "steps": total,
+        "batch": args.batch,
+        "data_seconds": round(t_data, 1),
+        "train_seconds": round(t_train, 1),
+        "total_seconds": round(time.time() - t_start, 1),
+        "final_logit_scale": float(logit_scale.exp()),
+        "projection_dist_from_identity": float((proj - eye).norm()),
+        "heldout": ev,
+        "class_texts": {c.key: list(c.texts) for c in classes},
+    }
+    Path(str(args.out.with_suffix("")) + ".json").write_text(json.dumps(report, indent=1) + "\n")
+    log(
+        f"wrote {args.out} ({report['weights_bytes'] / 1e6:.2f} MB) and its report; "
+        f"total {report['total_seconds']:.0f} s"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
