@@ -1,0 +1,827 @@
+"""The ``find_object`` skill: find the object a text query names in an unseen room and drive to it.
+
+Phases (each reported through :class:`Progress` events)::
+
+    scan ──▶ localize ──▶ plan ──▶ navigate ──▶ verify ──▶ result
+     ▲  (not found)  │              │ BLOCKED: replan
+     └── explore ◀───┘              └──────────▶ plan
+
+- **scan**: when the map is empty or the query is not found, rotate in place a full turn at each scan
+  torso height (default robot.yaml's lowest and highest) while the :class:`~skills.world_model.WorldModel`
+  maps online; when the object is still not found and ``goal.explore_if_not_found``, drive to
+  frontiers of the occupancy grid (nearest first) and turn a full circle at each.
+- **localize**: :meth:`WorldModel.query` (argmax of language relevancy over the Gaussians); NOT_FOUND
+  when the best score stays under robot.yaml ``language.found_threshold`` after scanning/exploring.
+- **plan**: :func:`nav.standoff.standoff_goal` (a free pose 0.6–0.7 m from the object, facing it) and
+  :func:`nav.planner.plan_path` on the inflated grid; the planner's error names become error codes.
+- **navigate**: :class:`nav.follower.PathFollower` with the world model's pose; the path is re-checked
+  against the live grid, and a path blocked by newly mapped obstacles is replanned.
+- **verify**: raise the torso so the object sits nearest the front camera's optical axis, wait for
+  fresh frames, query again and accept when the relevancy peak projects into the front camera's view
+  without being occluded in its depth image (the language heatmap of that view is kept for reports).
+
+The robot moves only through :class:`~hardware.interfaces.Base` and :class:`~hardware.interfaces.Torso`;
+every return path leaves the base stopped. ``cancel()`` may be called from any thread.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from hardware.config import RobotConfig
+from hardware.diff_drive import planar_pose
+from hardware.errors import HardwareFault
+from hardware.interfaces import Base, CameraRig, Torso
+from nav.follower import PathFollower, rotate_in_place
+from nav.frontier import find_frontiers
+from nav.occupancy import OCCUPIED, OccupancyGrid
+from nav.planner import densify, plan_path
+from nav.standoff import standoff_goal
+
+if TYPE_CHECKING:
+    from skills.world_model import View, WorldModel
+
+Pose2D = tuple[float, float, float]
+SCAN_MIN_OMEGA = 0.15  # rad/s: slower turns stall in the drives' deadband (nav.follower's creep rate)
+PHASES = ("scan", "localize", "plan", "navigate", "verify", "result")
+
+
+class ErrorCode(enum.Enum):
+    """How a find_object run ended (values = names, as the CLI and ROS 2 report them)."""
+
+    NONE = "NONE"
+    NOT_FOUND = "NOT_FOUND"
+    NO_VALID_PATH = "NO_VALID_PATH"
+    START_OCCUPIED = "START_OCCUPIED"
+    GOAL_OCCUPIED = "GOAL_OCCUPIED"
+    TIMEOUT = "TIMEOUT"
+    VERIFICATION_FAILED = "VERIFICATION_FAILED"
+    HARDWARE_FAULT = "HARDWARE_FAULT"
+    CANCELED = "CANCELED"
+
+
+@dataclass
+class FindObjectGoal:
+    """query: what to find ("stain remover spray"); standoff_m: distance to stop from the object
+    (default robot.yaml ``navigation.standoff_m``); timeout_s: wall-clock limit of the whole run."""
+
+    query: str
+    standoff_m: float | None = None
+    explore_if_not_found: bool = True
+    timeout_s: float = 600.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.query, str) or not self.query.strip():
+            raise ValueError(f"FindObjectGoal.query must be a non-empty string, got {self.query!r}")
+        if self.standoff_m is not None and not (math.isfinite(self.standoff_m) and self.standoff_m > 0):
+            raise ValueError(f"FindObjectGoal.standoff_m must be a positive distance, got {self.standoff_m}")
+        if not (math.isfinite(self.timeout_s) and self.timeout_s > 0):
+            raise ValueError(f"FindObjectGoal.timeout_s must be positive, got {self.timeout_s}")
+
+
+@dataclass
+class Progress:
+    """One progress event. phase: one of PHASES; frames / keyframes / gaussians / psnr (dB, None before
+    training): the map so far; best_score: the query's best relevancy so far; pose: (x, y, yaw) map
+    frame; distance_remaining (m) and eta_s: along the path while navigating, else None."""
+
+    phase: str
+    message: str
+    frames: int
+    keyframes: int
+    gaussians: int
+    psnr: float | None
+    best_score: float | None
+    pose: Pose2D | None
+    distance_remaining: float | None
+    eta_s: float | None
+
+
+@dataclass
+class FindObjectResult:
+    """object_point: (3,) map frame; goal_pose / final_pose: (x, y, yaw) map frame (the world model's
+    estimate, not ground truth); phases: seconds spent per phase (a repeated phase accumulates)."""
+
+    query: str
+    error_code: ErrorCode
+    message: str
+    object_point: np.ndarray | None = None
+    goal_pose: Pose2D | None = None
+    score: float | None = None
+    verified: bool = False
+    phases: dict[str, float] = field(default_factory=dict)
+    final_pose: Pose2D | None = None
+
+    @property
+    def success(self) -> bool:
+        return self.error_code is ErrorCode.NONE
+
+    def to_dict(self) -> dict:
+        """JSON-ready: error_code as its name, arrays as lists."""
+        d = asdict(self)
+        d["error_code"] = self.error_code.name
+        d["object_point"] = None if self.object_point is None else [float(v) for v in self.object_point]
+        d["success"] = self.success
+        return d
+
+
+@dataclass(frozen=True)
+class FindObjectSettings:
+    """Skill tuning (robot properties come from robot.yaml).
+
+    scan_omega: turn rate of the scan (rad/s), slow enough that visual odometry keeps up.
+    scan_torso_heights: torso heights of the scan turns (default: robot.yaml min and max).
+    max_frontiers: frontiers visited per run before giving up with NOT_FOUND.
+    max_replans: replans after BLOCKED per approach.
+    grid_wait_s: how long to wait for the world model's first pose (first tracked frame) at the start.
+    verify_frames: fresh captures to integrate after the torso moved, before verifying.
+    verify_depth_tolerance_m: how far in front of the object an observed depth may be before the
+    object counts as occluded in the front view.
+    reapproach_m: when the verify re-query moves the object by more than this, plan once more.
+    verify_match_m: how close the 3D point under the front view's relevancy peak must be to the
+    re-queried object point for the peak to count as seeing it.
+    """
+
+    scan_omega: float = 0.4
+    scan_torso_heights: tuple[float, ...] | None = None
+    max_frontiers: int = 6
+    max_replans: int = 4
+    plan_time_limit_s: float = 1.0
+    torso_tolerance_m: float = 0.01
+    torso_timeout_s: float = 15.0
+    grid_wait_s: float = 20.0
+    verify_frames: int = 3
+    verify_depth_tolerance_m: float = 0.25
+    verify_torso_candidates: int = 9
+    reapproach_m: float = 0.3
+    verify_match_m: float = 0.4
+    progress_period_s: float = 1.0
+
+
+class _Stop(Exception):
+    """Ends a run early with an error code (internal control flow)."""
+
+    def __init__(self, code: ErrorCode, message: str) -> None:
+        super().__init__(message)
+        self.code = code
+        self.message = message
+
+
+_PLAN_ERRORS = {
+    "START_OCCUPIED": ErrorCode.START_OCCUPIED,
+    "GOAL_OCCUPIED": ErrorCode.GOAL_OCCUPIED,
+    "NO_VALID_PATH": ErrorCode.NO_VALID_PATH,
+}
+_PLAN_CODES = frozenset(_PLAN_ERRORS.values())
+_FOLLOW_CODES = {
+    "ARRIVED": ErrorCode.NONE,
+    "CANCELED": ErrorCode.CANCELED,
+    "TIMEOUT": ErrorCode.TIMEOUT,
+    "FAULT": ErrorCode.HARDWARE_FAULT,
+}
+
+
+@dataclass
+class Verification:
+    """What the verify phase saw: the front view, the re-query's point, its projection (u, v) in the
+    front image (None when behind the camera), and the language heatmap (H, W) of that view."""
+
+    view: View
+    point: np.ndarray | None
+    pixel: tuple[float, float] | None
+    heatmap: np.ndarray | None
+    accepted: bool
+    reason: str
+
+
+class FindObjectSkill:
+    """See the module docstring. ``world_model`` maps online while :meth:`run` runs (it is started on
+    entry and stopped on return, keeping its map for the next run)."""
+
+    def __init__(
+        self,
+        cfg: RobotConfig,
+        base: Base,
+        torso: Torso,
+        rig: CameraRig,
+        world_model: WorldModel,
+        settings: FindObjectSettings | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self.base = base
+        self.torso = torso
+        self.world = world_model
+        self.settings = settings or FindObjectSettings()
+        self.camera = cfg.mapping.tracking_camera  # the front camera verifies
+        if self.camera not in rig.camera_names:
+            raise KeyError(f"the rig has no camera {self.camera!r} to verify with; it has {rig.camera_names}")
+        heights = self.settings.scan_torso_heights or (cfg.torso.min_height_m, cfg.torso.max_height_m)
+        bad = [h for h in heights if not cfg.torso.min_height_m <= h <= cfg.torso.max_height_m]
+        if bad:
+            raise ValueError(
+                f"scan torso heights {bad} outside robot.yaml torso limits "
+                f"[{cfg.torso.min_height_m}, {cfg.torso.max_height_m}]"
+            )
+        self._scan_heights = tuple(heights)
+        self.follower = PathFollower(base, cfg, self.world.base_pose)
+        self._cancel = threading.Event()
+        self._lock = threading.Lock()
+        self.last_verification: Verification | None = None
+        self.last_path: np.ndarray | None = None
+
+    # -- public API ------------------------------------------------------------------------------
+    def cancel(self) -> None:
+        """Ask the running (or the next) :meth:`run` to stop: it returns CANCELED with the base stopped."""
+        self._cancel.set()
+
+    def run(
+        self, goal: FindObjectGoal, on_progress: Callable[[Progress], None] | None = None
+    ) -> FindObjectResult:
+        """Find ``goal.query`` and drive to it; blocks until done. The robot is stopped on return.
+
+        ``on_progress`` is called from the skill's threads (at phase changes and every
+        ``progress_period_s``); an exception in it is not caught.
+        """
+        run = _Run(self, goal, on_progress)
+        try:
+            return run.execute()
+        finally:
+            self._cancel.clear()
+
+
+class _Run:
+    """State of one :meth:`FindObjectSkill.run`."""
+
+    def __init__(
+        self, skill: FindObjectSkill, goal: FindObjectGoal, on_progress: Callable[[Progress], None] | None
+    ) -> None:
+        self.skill = skill
+        self.s = skill.settings
+        self.cfg = skill.cfg
+        self.world = skill.world
+        self.goal = goal
+        self.on_progress = on_progress
+        self.cancel = skill._cancel
+        self.deadline = time.monotonic() + goal.timeout_s
+        self.phases: dict[str, float] = {}
+        self.phase = "scan"
+        self._phase_t0 = time.monotonic()
+        self.best_score: float | None = None
+        self.nav: dict[str, float | None] = {"distance_remaining": None, "eta_s": None}
+        self.message = ""
+        self.result_point: np.ndarray | None = None
+        self.result_goal: Pose2D | None = None
+        self.visited: list[np.ndarray] = []
+        nav = self.cfg.navigation
+        if goal.standoff_m is not None:  # a requested standoff: keep the band's width around it
+            half = (nav.standoff_m[1] - nav.standoff_m[0]) / 2
+            nav = nav.model_copy(update={"standoff_m": (goal.standoff_m - half, goal.standoff_m + half)})
+        self.nav_cfg = nav
+
+    # -- bookkeeping -----------------------------------------------------------------------------
+    def enter(self, phase: str, message: str) -> None:
+        now = time.monotonic()
+        self.phases[self.phase] = self.phases.get(self.phase, 0.0) + now - self._phase_t0
+        self.phase, self._phase_t0, self.message = phase, now, message
+        if phase != "navigate":
+            self.nav = {"distance_remaining": None, "eta_s": None}
+        self.emit()
+
+    def emit(self) -> None:
+        if self.on_progress is None:
+            return
+        st = self.world.stats()
+        self.on_progress(
+            Progress(
+                phase=self.phase,
+                message=self.message,
+                frames=st.frames,
+                keyframes=st.keyframes,
+                gaussians=st.gaussians,
+                psnr=st.psnr,
+                best_score=self.best_score,
+                pose=self.world.base_pose(),
+                distance_remaining=self.nav["distance_remaining"],
+                eta_s=self.nav["eta_s"],
+            )
+        )
+
+    def check(self) -> None:
+        """Raise _Stop on cancel or when the run's deadline has passed (and a world model fault)."""
+        self.world.check()
+        if self.cancel.is_set():
+            raise _Stop(ErrorCode.CANCELED, f"canceled during {self.phase}")
+        if time.monotonic() > self.deadline:
+            raise _Stop(ErrorCode.TIMEOUT, f"timed out after {self.goal.timeout_s:.0f} s during {self.phase}")
+
+    def remaining_s(self) -> float:
+        return max(0.0, self.deadline - time.monotonic())
+
+    def pose(self) -> Pose2D:
+        p = self.world.base_pose()
+        if p is None:
+            raise _Stop(ErrorCode.HARDWARE_FAULT, "the world model lost the robot's pose")
+        return p
+
+    # -- the run ---------------------------------------------------------------------------------
+    def execute(self) -> FindObjectResult:
+        stop_ticker = threading.Event()
+        ticker = threading.Thread(target=self._tick, args=(stop_ticker,), name="find-object-progress")
+        code, message, verified = ErrorCode.NONE, "", False
+        started = False
+        try:
+            self.world.start()
+            started = True
+            ticker.start()
+            self.enter("scan", f"looking for {self.goal.query!r}")
+            verified = self._find_and_approach()
+            message = f"reached {self.goal.query!r} and saw it in the front camera"
+        except _Stop as e:
+            code, message = e.code, e.message
+        except HardwareFault as e:
+            code, message = ErrorCode.HARDWARE_FAULT, f"{type(e).__name__}: {e}"
+        finally:  # also on an unexpected error, which then propagates
+            self._stop_base()
+            stop_ticker.set()
+            if ticker.is_alive():
+                ticker.join()
+            final_pose = self.world.base_pose()
+            if started:
+                try:
+                    self.world.stop()
+                except HardwareFault as e:  # the capture thread saw a fault the skill had not
+                    if code is ErrorCode.NONE:
+                        code, message, verified = ErrorCode.HARDWARE_FAULT, f"{type(e).__name__}: {e}", False
+        self.message = message
+        self.enter("result", message)
+        self.phases.pop("result", None)
+        return FindObjectResult(
+            query=self.goal.query,
+            error_code=code,
+            message=message,
+            object_point=self.result_point,
+            goal_pose=self.result_goal,
+            score=self.best_score,
+            verified=verified,
+            phases={k: round(v, 3) for k, v in self.phases.items()},
+            final_pose=final_pose,
+        )
+
+    def _tick(self, stop: threading.Event) -> None:
+        while not stop.wait(self.s.progress_period_s):
+            self.emit()
+
+    def _stop_base(self) -> None:
+        try:
+            self.skill.base.stop()
+        except HardwareFault:
+            pass  # a faulted driver has already stopped its drives
+
+    def _find_and_approach(self) -> bool:
+        """Scan/explore until found, then plan, drive and verify; True when verified."""
+        self._wait_for_pose()
+        point = None if self.world.stats().gaussians == 0 else self._localize(final=False)
+        if point is None:
+            point = self._scan_and_explore()
+        for attempt in range(2):  # one re-approach when verification moves the object
+            self.result_point = point
+            self._approach(point)
+            self.enter("verify", f"checking {self.goal.query!r} in the front camera")
+            v = self._verify(point)
+            self.skill.last_verification = v
+            if v.accepted:
+                return True
+            moved = v.point is not None and np.linalg.norm(v.point - point) > self.s.reapproach_m
+            if attempt == 0 and moved:
+                point = v.point
+                continue
+            raise _Stop(ErrorCode.VERIFICATION_FAILED, f"verification failed: {v.reason}")
+        raise AssertionError("unreachable")
+
+    def _wait_for_pose(self) -> None:
+        t_end = time.monotonic() + self.s.grid_wait_s
+        while self.world.base_pose() is None:
+            self.check()
+            if time.monotonic() > t_end:
+                raise _Stop(
+                    ErrorCode.HARDWARE_FAULT, f"no pose from the world model in {self.s.grid_wait_s} s"
+                )
+            time.sleep(0.05)
+
+    # -- scan / explore / localize ---------------------------------------------------------------
+    def _scan_and_explore(self) -> np.ndarray:
+        self._scan(self.skill._scan_heights)
+        point = self._localize(final=not self.goal.explore_if_not_found)
+        if point is not None:
+            return point
+        for n in range(self.s.max_frontiers):
+            target = self._next_frontier()
+            if target is None:
+                break
+            goal_xy, look_xy = target
+            self.enter("scan", f"exploring frontier {n + 1} at ({look_xy[0]:.2f}, {look_xy[1]:.2f})")
+            self.visited.append(look_xy)
+            yaw = math.atan2(look_xy[1] - goal_xy[1], look_xy[0] - goal_xy[0])
+            if not self._drive((float(goal_xy[0]), float(goal_xy[1]), yaw), explore=True):
+                continue
+            self._scan((None,))
+            point = self._localize(final=False)
+            if point is not None:
+                return point
+        best = "none" if self.best_score is None else f"{self.best_score:.2f}"
+        raise _Stop(
+            ErrorCode.NOT_FOUND,
+            f"{self.goal.query!r} not found (best relevancy {best} < threshold "
+            f"{self.cfg.language.found_threshold})",
+        )
+
+    def _scan(self, heights: tuple[float | None, ...]) -> None:
+        self.check()
+        code, message = scan_in_place(
+            self.skill.base,
+            self.skill.torso,
+            self.world,
+            heights,
+            self.s.scan_omega,
+            cancel=self.cancel,
+            timeout_s=self.remaining_s(),
+            torso_timeout_s=self.s.torso_timeout_s,
+            on_phase=lambda msg: self.enter("scan", msg),
+        )
+        if code is not ErrorCode.NONE:
+            self.check()  # a timeout of the run itself, or a world model fault, says so first
+            raise _Stop(code, f"scan: {message}")
+
+    def _localize(self, *, final: bool) -> np.ndarray | None:
+        """The object point (3,) when found; None (or NOT_FOUND when ``final``) otherwise."""
+        self.check()
+        self.enter("localize", f"querying the map for {self.goal.query!r}")
+        q = self.world.query(self.goal.query)
+        self.best_score = q.score if self.best_score is None else max(self.best_score, q.score)
+        if q.found and q.point is not None:
+            self.message = (
+                f"found {self.goal.query!r} at {np.round(q.point, 2).tolist()} (score {q.score:.2f})"
+            )
+            self.emit()
+            return np.asarray(q.point, float)
+        if final:
+            raise _Stop(
+                ErrorCode.NOT_FOUND,
+                f"{self.goal.query!r} not found (best relevancy {q.score:.2f} < threshold "
+                f"{self.cfg.language.found_threshold})",
+            )
+        return None
+
+    def _next_frontier(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(free reachable cell centre (2,), frontier centroid (2,)) of the nearest unvisited frontier."""
+        self.check()
+        raw, inflated = self.world.occupancy(fresh=True)
+        here = np.asarray(self.pose()[:2])
+        frontiers = find_frontiers(raw, min_size_cells=self.cfg.navigation.frontier_min_cells)
+        fresh = [
+            f
+            for f in frontiers
+            if all(np.linalg.norm(np.asarray(f.centroid_xy) - v) > 0.5 for v in self.visited)
+        ]
+        fresh.sort(key=lambda f: np.linalg.norm(np.asarray(f.centroid_xy) - here))
+        for f in fresh:
+            c = np.asarray(f.centroid_xy, float)
+            free = nearest_free(inflated, c, max_m=1.5)
+            if free is not None:
+                return free, c
+            self.visited.append(c)
+        return None
+
+    # -- plan / navigate -------------------------------------------------------------------------
+    def _approach(self, point: np.ndarray) -> None:
+        self.enter("plan", f"planning to {self.goal.query!r}")
+        raw, inflated = self.world.occupancy(fresh=True)
+        x, y, _ = self.pose()
+        goal = standoff_goal(inflated, raw, point, np.array([x, y]), self.nav_cfg)
+        if goal is None:
+            lo, hi = self.nav_cfg.standoff_m
+            raise _Stop(
+                ErrorCode.GOAL_OCCUPIED,
+                f"no free pose with line of sight {lo:.2f}-{hi:.2f} m from the object at "
+                f"{np.round(point, 2).tolist()}",
+            )
+        self.result_goal = (float(goal[0]), float(goal[1]), float(goal[2]))
+        self._drive(self.result_goal, explore=False)
+
+    def _drive(self, goal: Pose2D, *, explore: bool) -> bool:
+        """Drive to ``goal``; exploring, a goal that cannot be planned to returns False instead of
+        ending the run (cancel, timeout and faults always end it)."""
+        outcome = drive_to(
+            self.skill.follower,
+            self.world,
+            goal,
+            cancel=self.cancel,
+            timeout_s=self.remaining_s(),
+            max_replans=self.s.max_replans,
+            plan_time_limit_s=self.s.plan_time_limit_s,
+            on_phase=lambda phase, msg: self.enter("scan" if explore else phase, msg),
+            on_progress=self._on_nav_progress,
+        )
+        if outcome.path is not None:
+            self.skill.last_path = outcome.path
+        if outcome.code is ErrorCode.NONE:
+            return True
+        if explore and outcome.code in _PLAN_CODES:
+            return False
+        raise _Stop(outcome.code, outcome.message)
+
+    def _on_nav_progress(self, info: dict) -> None:
+        self.nav = {"distance_remaining": info.get("distance_remaining"), "eta_s": info.get("eta_s")}
+
+    # -- verify ----------------------------------------------------------------------------------
+    def _move_torso(self, height: float) -> None:
+        code, message = move_torso(
+            self.skill.torso,
+            height,
+            cancel=self.cancel,
+            timeout_s=min(self.s.torso_timeout_s, self.remaining_s()),
+        )
+        if code is not ErrorCode.NONE:
+            self.check()
+            raise _Stop(code, message)
+
+    def _verify(self, point: np.ndarray) -> Verification:
+        pose = self.pose()
+        self._move_torso(
+            best_torso_height(self.cfg, self.skill.camera, pose, point, self.s.verify_torso_candidates)
+        )
+        if not self.world.wait_for_frames(self.s.verify_frames, timeout_s=min(10.0, self.remaining_s())):
+            self.check()
+            raise _Stop(ErrorCode.HARDWARE_FAULT, "no fresh camera frames for verification")
+        self.check()
+        view = self.world.latest_view(self.skill.camera)
+        if view is None:
+            raise _Stop(ErrorCode.HARDWARE_FAULT, f"no tracked {self.skill.camera} frame for verification")
+        q = self.world.query(self.goal.query)
+        self.best_score = q.score if self.best_score is None else max(self.best_score, q.score)
+        K = view.frame.K
+        h, w = view.frame.depth.shape
+        heatmap = self.world.heatmap(self.goal.query, view.T_world_cam, K, w, h)
+        if not q.found or q.point is None:
+            why = f"the re-query's score {q.score:.2f} is under the threshold"
+            return Verification(view, None, None, heatmap, False, why)
+        p = np.asarray(q.point, float)
+        self.result_point = p
+        tol = self.s.verify_depth_tolerance_m
+        ok, pixel, reason = point_in_view(p, view.T_world_cam, K, view.frame.depth, tol)
+        if not ok:  # e.g. a low object whose 3D peak lies below the view while its top is seen
+            seen = heatmap_peak_point(heatmap, view.frame.depth, K, view.T_world_cam)
+            peak = float(heatmap.max()) if heatmap.size else 0.0
+            if (
+                seen is not None
+                and peak >= self.cfg.language.found_threshold
+                and np.linalg.norm(seen - p) <= self.s.verify_match_m
+            ):
+                ok, reason = True, f"the view's relevancy peak ({peak:.2f}) lies on the object ({reason})"
+        return Verification(view, p, pixel, heatmap, ok, reason)
+
+
+# -- driving (shared with behaviors.NavigateTo) --------------------------------------------------
+
+
+@dataclass
+class DriveOutcome:
+    """code NONE on arrival; path: the last planned path (M, 2) or None."""
+
+    code: ErrorCode
+    message: str
+    path: np.ndarray | None
+
+
+def drive_to(
+    follower: PathFollower,
+    world: WorldModel,
+    goal: Pose2D,
+    *,
+    cancel: threading.Event,
+    timeout_s: float,
+    max_replans: int = 4,
+    plan_time_limit_s: float = 1.0,
+    on_phase: Callable[[str, str], None] | None = None,
+    on_progress: Callable[[dict], None] | None = None,
+) -> DriveOutcome:
+    """Plan on the world model's inflated grid to ``goal`` (x, y, yaw) and follow the path, replanning
+    (up to ``max_replans`` times) when newly mapped obstacles block it. The base is stopped on return.
+
+    on_phase(phase, message) is called with "plan" before each plan and "navigate" before each follow.
+    """
+    t_end = time.monotonic() + timeout_s
+    path: np.ndarray | None = None
+    radius = world.cfg.base.footprint_radius_m
+
+    def blocked(remaining: np.ndarray) -> bool:
+        raw, inflated = world.occupancy()
+        return path_blocked(raw, inflated, remaining, world.base_pose(), radius)
+
+    for attempt in range(max_replans + 1):
+        if cancel.is_set():
+            return DriveOutcome(ErrorCode.CANCELED, "canceled while planning", path)
+        if on_phase:
+            on_phase("plan", f"planning to ({goal[0]:.2f}, {goal[1]:.2f})" + (" (replan)" if attempt else ""))
+        raw, inflated = world.occupancy(fresh=True)
+        pose = world.base_pose()
+        if pose is None:
+            return DriveOutcome(ErrorCode.HARDWARE_FAULT, "the world model has no pose of the robot", path)
+        res = plan_path(inflated, pose[:2], goal[:2], time_limit_s=plan_time_limit_s, raw=raw)
+        if not res.ok or res.path is None:
+            code = _PLAN_ERRORS.get(res.error or "", ErrorCode.NO_VALID_PATH)
+            return DriveOutcome(
+                code, f"planning to ({goal[0]:.2f}, {goal[1]:.2f}): {res.message or res.error}", path
+            )
+        path = res.path
+        left = t_end - time.monotonic()
+        if left <= 0:
+            return DriveOutcome(ErrorCode.TIMEOUT, "timed out before driving", path)
+        if on_phase:
+            on_phase("navigate", f"driving to ({goal[0]:.2f}, {goal[1]:.2f}), {path_length(path):.1f} m")
+        result = follower.follow(
+            path, goal[2], cancel=cancel, is_blocked=blocked, timeout_s=left, on_progress=on_progress
+        )
+        if result.status != "BLOCKED":
+            code = _FOLLOW_CODES.get(result.status, ErrorCode.NO_VALID_PATH)
+            return DriveOutcome(code, f"{result.status.lower()}: {result.message}", path)
+    return DriveOutcome(ErrorCode.NO_VALID_PATH, f"the path stayed blocked after {max_replans} replans", path)
+
+
+def move_torso(
+    torso: Torso, height: float, *, cancel: threading.Event, timeout_s: float, tolerance_m: float = 0.01
+) -> tuple[ErrorCode, str]:
+    """Move the torso to ``height`` m and wait until it is within ``tolerance_m``. (NONE, message) on
+    arrival; CANCELED (the torso is stopped) or HARDWARE_FAULT when it does not get there in time."""
+    torso.move_to(height)
+    t_end = time.monotonic() + timeout_s
+    while abs((h := torso.height()) - height) > tolerance_m:
+        if cancel.is_set():
+            torso.stop()
+            return ErrorCode.CANCELED, "canceled while moving the torso"
+        if time.monotonic() > t_end:
+            torso.stop()
+            return (
+                ErrorCode.HARDWARE_FAULT,
+                f"torso did not reach {height:.3f} m in {timeout_s:.1f} s (at {h:.3f} m)",
+            )
+        time.sleep(0.05)
+    return ErrorCode.NONE, f"torso at {height:.3f} m"
+
+
+def scan_in_place(
+    base: Base,
+    torso: Torso,
+    world: WorldModel,
+    heights: Sequence[float | None],
+    omega: float,
+    *,
+    cancel: threading.Event,
+    timeout_s: float,
+    torso_timeout_s: float = 15.0,
+    deg_per_capture: float = 20.0,
+    on_phase: Callable[[str], None] | None = None,
+) -> tuple[ErrorCode, str]:
+    """Turn a full circle in place at each torso height (None: where it is) while the world model
+    maps, at ``omega`` rad/s or slower, so that the base turns at most ``deg_per_capture`` between
+    the world model's captures (on a loaded CPU they come slowly). (NONE, message) when every turn
+    completed; the base is stopped on return."""
+    t_end = time.monotonic() + timeout_s
+    for h in heights:
+        if h is not None:
+            if on_phase:
+                on_phase(f"scanning at torso {h:.2f} m")
+            code, message = move_torso(
+                torso, h, cancel=cancel, timeout_s=min(torso_timeout_s, max(0.0, t_end - time.monotonic()))
+            )
+            if code is not ErrorCode.NONE:
+                return code, message
+        elif on_phase:
+            on_phase("scanning")
+        rate = world.stats().capture_hz
+        if rate is None and world.wait_for_frames(3, timeout_s=min(10.0, max(0.0, t_end - time.monotonic()))):
+            rate = world.stats().capture_hz
+        if rate is not None:  # (known after 3 captures) at most deg_per_capture between captures
+            omega = min(omega, max(SCAN_MIN_OMEGA, rate * math.radians(deg_per_capture)))
+        left = t_end - time.monotonic()
+        if left <= 0:
+            return ErrorCode.TIMEOUT, "timed out before the scan turn"
+        result = rotate_in_place(
+            base, world.base_pose, 2 * math.pi, omega, cfg=world.cfg, cancel=cancel, timeout_s=left
+        )
+        code = _FOLLOW_CODES.get(result.status, ErrorCode.NO_VALID_PATH)
+        if code is not ErrorCode.NONE:
+            return code, f"scan turn {result.status.lower()}: {result.message}"
+    return ErrorCode.NONE, f"scanned {len(heights)} turn(s)"
+
+
+def path_length(path: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(np.asarray(path, float), axis=0), axis=1).sum())
+
+
+# -- geometry helpers (pure functions, unit-tested) ----------------------------------------------
+
+
+def nearest_free(grid: OccupancyGrid, xy: np.ndarray, *, max_m: float) -> np.ndarray | None:
+    """Centre (2,) of the free cell nearest to ``xy`` within ``max_m``, or None."""
+    free = np.argwhere(grid.data == 0)
+    if len(free) == 0:
+        return None
+    centres = grid.cell_to_world(free)
+    d = np.linalg.norm(centres - np.asarray(xy, float), axis=1)
+    i = int(np.argmin(d))
+    return centres[i] if d[i] <= max_m else None
+
+
+def path_blocked(
+    raw: OccupancyGrid,
+    inflated: OccupancyGrid,
+    path: np.ndarray,
+    pose: Pose2D | None,
+    radius_m: float,
+) -> bool:
+    """Is the remaining path (M, 2) blocked by what the map now holds?
+
+    Blocked: a raw obstacle cell anywhere on it, or an inflated obstacle cell farther than
+    ``radius_m`` from the robot's position (a path may start inside the inflation zone: the planner's
+    escape segment). Unknown and out-of-grid cells do not block (the path was planned on free ones).
+    """
+    pts = densify(np.asarray(path, float).reshape(-1, 2), raw.resolution / 2)
+    if len(pts) == 0:
+        return False
+    if (raw.values_at(pts) == OCCUPIED).any():
+        return True
+    if pose is not None:
+        pts = pts[np.linalg.norm(pts - np.asarray(pose[:2]), axis=1) > radius_m]
+    return bool((inflated.values_at(pts) == OCCUPIED).any())
+
+
+def project(point: np.ndarray, T_world_cam: np.ndarray, K: np.ndarray) -> tuple[float, float, float]:
+    """(u, v, z) pixel and optical-axis depth of map point (3,) in an OpenCV camera."""
+    p = np.linalg.inv(T_world_cam) @ np.append(np.asarray(point, float), 1.0)
+    z = float(p[2])
+    if z <= 1e-6:
+        return math.nan, math.nan, z
+    uvw = K @ p[:3]
+    return float(uvw[0] / z), float(uvw[1] / z), z
+
+
+def point_in_view(
+    point: np.ndarray, T_world_cam: np.ndarray, K: np.ndarray, depth: np.ndarray, tolerance_m: float
+) -> tuple[bool, tuple[float, float] | None, str]:
+    """Is map point (3,) inside the image of a camera at T_world_cam with intrinsics K and not hidden?
+
+    depth: (H, W) float32 metres of that camera (0 = invalid). The point counts as occluded when the
+    median valid depth in a 5x5 window at its pixel is more than ``tolerance_m`` nearer than the
+    point. Returns (accepted, (u, v) or None, reason in words).
+    """
+    u, v, z = project(point, T_world_cam, K)
+    if not z > 0:
+        return False, None, "the object is behind the front camera"
+    h, w = depth.shape
+    if not (-0.5 <= u < w - 0.5 and -0.5 <= v < h - 0.5):
+        return False, (u, v), f"the object projects outside the front image at ({u:.0f}, {v:.0f})"
+    r, c = min(int(round(v)), h - 1), min(int(round(u)), w - 1)
+    win = depth[max(0, r - 2) : r + 3, max(0, c - 2) : c + 3]
+    valid = win[np.isfinite(win) & (win > 0)]
+    if len(valid) and float(np.median(valid)) < z - tolerance_m:
+        return False, (u, v), f"the object is occluded (depth {float(np.median(valid)):.2f} m < {z:.2f} m)"
+    return True, (u, v), f"the object is in view at ({u:.0f}, {v:.0f}), {z:.2f} m away"
+
+
+def heatmap_peak_point(
+    heatmap: np.ndarray, depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray
+) -> np.ndarray | None:
+    """Map point (3,) under the heatmap's (H, W) peak pixel, back-projected with the camera's depth
+    (H, W) metres (same size); None when the depth there is invalid."""
+    if heatmap.size == 0 or heatmap.shape != depth.shape:
+        return None
+    r, c = np.unravel_index(int(np.argmax(heatmap)), heatmap.shape)
+    d = float(depth[r, c])
+    if not (math.isfinite(d) and d > 0):
+        return None
+    ray = np.linalg.solve(np.asarray(K, float), np.array([c, r, 1.0]))  # pixel centres: integer (u, v)
+    return (np.asarray(T_world_cam, float) @ np.append(ray * d, 1.0))[:3]
+
+
+def best_torso_height(cfg: RobotConfig, camera: str, pose: Pose2D, point: np.ndarray, n: int) -> float:
+    """The torso height (of ``n`` evenly spaced within the limits) that puts map point (3,) nearest the
+    image centre of ``camera`` for a base at planar ``pose`` (x, y, yaw)."""
+    T_world_base = planar_pose(*pose)
+    cam = cfg.camera(camera)
+    K = cam.intrinsics.matrix()
+    best, best_err = cfg.torso.min_height_m, math.inf
+    for h in np.linspace(cfg.torso.min_height_m, cfg.torso.max_height_m, max(1, n)):
+        u, v, z = project(point, T_world_base @ cfg.T_base_cam(camera, float(h)), K)
+        err = math.inf if not z > 0 else math.hypot((u - K[0, 2]) / cam.width, (v - K[1, 2]) / cam.height)
+        if err < best_err:
+            best, best_err = float(h), err
+    return best

@@ -1,0 +1,461 @@
+"""The find_object skill against fakes: a kinematic base, a fast torso and a world model over a synthetic
+room (skill_fakes.py). The real nav stack (planner, standoff, follower, frontiers) runs on its grids.
+Every error code, cancel, faults (base stopped), progress events and verification accept/reject."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+from skill_fakes import FakeBase, FakeRig, FakeTorso, FakeWorldModel, Room, check_stopped, fast_cfg
+
+from hardware.errors import DriveFault
+from nav.occupancy import OCCUPIED, OccupancyGrid
+from skills.find_object import (
+    ErrorCode,
+    FindObjectGoal,
+    FindObjectSettings,
+    FindObjectSkill,
+    Progress,
+    best_torso_height,
+    heatmap_peak_point,
+    path_blocked,
+    point_in_view,
+)
+
+START = (-1.5, -1.5, 0.0)
+OBJECT = (2.0, 1.0, 0.8)  # on a table
+TABLE = (1.85, 0.85, 2.15, 1.15)
+SETTINGS = FindObjectSettings(scan_omega=3.0, torso_timeout_s=3.0, grid_wait_s=2.0)
+ONE_TURN = FindObjectSettings(scan_omega=3.0, scan_torso_heights=(0.0,), grid_wait_s=2.0)  # shorter scans
+
+
+@pytest.fixture
+def cfg(robot_cfg):
+    return fast_cfg(robot_cfg)
+
+
+class Setup:
+    def __init__(self, cfg, *, start=START, settings=SETTINGS, **world_kw) -> None:
+        self.cfg = cfg
+        self.room = Room()
+        self.room.add_box(TABLE)
+        self.base = FakeBase(cfg, start)
+        self.torso = FakeTorso(cfg)
+        world_kw.setdefault("object_point", OBJECT)
+        self.world = FakeWorldModel(cfg, self.base, self.torso, self.room, **world_kw)
+        self.skill = FindObjectSkill(cfg, self.base, self.torso, FakeRig(cfg), self.world, settings)
+        self.events: list[Progress] = []
+        self.hooks: list = []  # called with each progress event (inject faults, cancel, ...)
+
+    def on_progress(self, p: Progress) -> None:
+        self.events.append(p)
+        for hook in self.hooks:
+            hook(p)
+
+    def run(self, **goal_kw):
+        goal_kw.setdefault("timeout_s", 60.0)
+        try:
+            return self.skill.run(FindObjectGoal("stain remover spray", **goal_kw), self.on_progress)
+        finally:
+            check_stopped(self.base)
+            self.base.close()
+
+    def phases(self) -> list[str]:
+        out: list[str] = []
+        for e in self.events:
+            if not out or out[-1] != e.phase:
+                out.append(e.phase)
+        return out
+
+
+def after_scan(w: FakeWorldModel) -> bool:
+    return w.base.turned >= 1.9 * math.pi
+
+
+def test_scans_localizes_drives_and_verifies(cfg):
+    s = Setup(cfg, visible=after_scan)
+    r = s.run()
+    assert r.error_code is ErrorCode.NONE, r.message
+    assert r.success and r.verified
+    x, y, yaw = s.base.planar()
+    d = math.hypot(OBJECT[0] - x, OBJECT[1] - y)
+    lo, hi = cfg.navigation.standoff_m
+    tol = cfg.navigation.follower.goal_tolerance_m
+    assert lo - tol <= d <= hi + tol, d
+    bearing = math.atan2(OBJECT[1] - y, OBJECT[0] - x)
+    assert abs(math.remainder(bearing - yaw, 2 * math.pi)) < math.radians(15)
+    np.testing.assert_allclose(r.object_point, OBJECT)
+    assert r.goal_pose is not None and r.final_pose is not None
+    assert r.score == pytest.approx(0.8)
+    # scan turns at both torso limits, then a verify height; the scan turned at least twice round
+    t = cfg.torso
+    assert s.torso.targets[:2] == [t.min_height_m, t.max_height_m]
+    assert len(s.torso.targets) >= 3
+    assert s.base.turned >= 2 * 1.9 * math.pi
+    # phase order and timings
+    order = s.phases()
+    idx = [order.index(p) for p in ("scan", "localize", "plan", "navigate", "verify", "result")]
+    assert idx == sorted(idx), order
+    assert order[-1] == "result"
+    assert set(r.phases) >= {"scan", "localize", "plan", "navigate", "verify"}
+    assert all(v >= 0 for v in r.phases.values())
+    nav = [e for e in s.events if e.phase == "navigate"]
+    assert any(e.distance_remaining is not None for e in nav)
+    assert all(e.frames > 0 and e.pose is not None for e in s.events)
+    assert s.events[-1].best_score == pytest.approx(0.8)
+    assert s.world.starts == s.world.stops == 1
+
+
+NEAR = (0.5, 0.0, 0.0)  # 1.8 m from the object: short drives for tests about what happens there
+
+
+def test_known_object_skips_the_scan(cfg):
+    s = Setup(cfg, start=NEAR)
+    r = s.run()
+    assert r.error_code is ErrorCode.NONE, r.message
+    assert "scan" not in r.phases or r.phases["scan"] < 0.5
+    assert s.base.turned < 1.5 * math.pi  # no full turn: only the path's heading changes
+
+
+def test_not_found_without_exploring(cfg):
+    s = Setup(cfg, visible=lambda w: False, settings=ONE_TURN)
+    r = s.run(explore_if_not_found=False)
+    assert r.error_code is ErrorCode.NOT_FOUND
+    assert "0.30" in r.message and str(cfg.language.found_threshold) in r.message
+    assert r.object_point is None and not r.verified
+    assert s.base.turned >= 1.9 * math.pi
+
+
+def test_not_found_when_nothing_is_left_to_explore(cfg):
+    s = Setup(cfg, visible=lambda w: False, settings=ONE_TURN)  # the whole room is known: no frontiers
+    r = s.run(explore_if_not_found=True)
+    assert r.error_code is ErrorCode.NOT_FOUND, r.message
+
+
+def test_explores_a_frontier_when_the_scan_does_not_find_it(cfg):
+    s = Setup(cfg, start=(-1.0, 0.0, 0.0), visible=lambda w: bool(w.room.known.all()), settings=ONE_TURN)
+    s.room.set_known((-3.5, -3.5, 0.0, 3.5))  # the right half is unknown: a frontier at x = 0
+
+    def reveal(pose):
+        if pose[0] > -0.7:
+            s.room.set_known(None)
+
+    s.world.on_pose = reveal
+    r = s.run()
+    assert r.error_code is ErrorCode.NONE, r.message
+    assert any("frontier" in e.message for e in s.events)
+
+
+def test_goal_occupied_when_no_free_standoff(cfg):
+    s = Setup(cfg)
+    s.room.add_box((1.0, -0.2, 3.0, 3.0))  # the object sits deep inside a large obstacle
+    r = s.run()
+    assert r.error_code is ErrorCode.GOAL_OCCUPIED, r.message
+    assert r.goal_pose is None
+
+
+def test_start_occupied_when_the_robot_stands_in_an_obstacle(cfg):
+    s = Setup(cfg)
+    s.room.add_box((START[0] - 0.2, START[1] - 0.2, START[0] + 0.2, START[1] + 0.2))
+    r = s.run()
+    assert r.error_code is ErrorCode.START_OCCUPIED, r.message
+
+
+def test_no_valid_path_into_a_closed_pocket(cfg):
+    s = Setup(cfg)
+    # a closed ring of wall around the object's corner of the room, free inside
+    for box in ((0.6, -0.6, 3.0, -0.5), (0.6, -0.6, 0.7, 3.0)):
+        s.room.add_box(box)
+    r = s.run()
+    assert r.error_code is ErrorCode.NO_VALID_PATH, r.message
+    assert r.goal_pose is not None  # a standoff pose exists inside the pocket; no path leads there
+
+
+def test_timeout_stops_the_base(cfg):
+    s = Setup(cfg, visible=lambda w: False, settings=FindObjectSettings(scan_omega=0.5, grid_wait_s=2.0))
+    t0 = time.monotonic()
+    r = s.run(timeout_s=1.5)
+    assert r.error_code is ErrorCode.TIMEOUT, r.message
+    assert time.monotonic() - t0 < 4.0
+
+
+def test_cancel_while_navigating(cfg):
+    s = Setup(cfg)
+    fired = threading.Event()
+
+    def cancel_on_navigate(p: Progress) -> None:
+        if p.phase == "navigate" and not fired.is_set():
+            fired.set()
+            threading.Timer(0.3, s.skill.cancel).start()
+
+    s.hooks.append(cancel_on_navigate)
+    r = s.run()
+    assert fired.is_set()
+    assert r.error_code is ErrorCode.CANCELED, r.message
+    assert s.events[-1].phase == "result"
+
+
+def test_cancel_before_run_returns_at_once_and_is_cleared(cfg):
+    s = Setup(cfg)
+    s.skill.cancel()
+    t0 = time.monotonic()
+    r = s.run()
+    assert r.error_code is ErrorCode.CANCELED
+    assert time.monotonic() - t0 < 1.0
+    assert not s.skill._cancel.is_set()  # the next run is not canceled by this one's request
+
+
+def test_drive_fault_mid_navigation_is_hardware_fault_with_base_stopped(cfg):
+    s = Setup(cfg)
+
+    def fault_on_navigate(p: Progress) -> None:
+        if p.phase == "navigate" and s.base.fault_after_commands is None:
+            s.base.fault_after_commands = s.base.commands + 5
+
+    s.hooks.append(fault_on_navigate)
+    r = s.run()
+    assert r.error_code is ErrorCode.HARDWARE_FAULT, r.message
+    assert "fault" in r.message.lower()
+
+
+def test_world_model_fault_is_hardware_fault(cfg):
+    s = Setup(cfg, visible=lambda w: False)
+
+    def fail_in_scan(p: Progress) -> None:
+        if p.phase == "scan":
+            s.world.error = DriveFault("heartbeat lost on node 1")
+
+    s.hooks.append(fail_in_scan)
+    r = s.run()
+    assert r.error_code is ErrorCode.HARDWARE_FAULT
+    assert "heartbeat" in r.message
+
+
+def test_no_pose_is_hardware_fault(cfg):
+    s = Setup(cfg, settings=FindObjectSettings(grid_wait_s=0.3))
+    s.world.pose_available = False
+    r = s.run()
+    assert r.error_code is ErrorCode.HARDWARE_FAULT
+    assert "pose" in r.message
+
+
+def test_verification_fails_when_the_view_is_occluded(cfg):
+    s = Setup(cfg, start=NEAR, view_depth=0.2)  # something right in front of the camera
+    r = s.run()
+    assert r.error_code is ErrorCode.VERIFICATION_FAILED, r.message
+    assert not r.verified and "occluded" in r.message
+    assert s.skill.last_verification is not None and not s.skill.last_verification.accepted
+
+
+def test_verification_fails_when_the_requery_does_not_find_it(cfg):
+    def seen_from_afar(w: FakeWorldModel) -> bool:
+        x, y, _ = w.base.planar()
+        return math.hypot(OBJECT[0] - x, OBJECT[1] - y) > 1.2
+
+    s = Setup(cfg, start=NEAR, visible=seen_from_afar)
+    r = s.run()
+    assert r.error_code is ErrorCode.VERIFICATION_FAILED, r.message
+    assert "threshold" in r.message
+
+
+def test_replans_when_a_new_obstacle_blocks_the_path(cfg):
+    s = Setup(cfg)
+    added: list[tuple[float, float]] = []
+
+    def block_ahead(pose):
+        if added or math.hypot(pose[0] - START[0], pose[1] - START[1]) < 0.3:
+            return
+        # the robot drives straight at its goal across the open room: block that line 1 m ahead
+        at = (pose[0] + math.cos(pose[2]), pose[1] + math.sin(pose[2]))
+        s.room.add_box((at[0] - 0.3, at[1] - 0.3, at[0] + 0.3, at[1] + 0.3))
+        added.append(at)
+
+    s.world.on_pose = block_ahead
+    r = s.run()
+    assert added, "the obstacle was never placed"
+    assert r.error_code is ErrorCode.NONE, r.message
+    assert any("replan" in e.message for e in s.events)
+
+
+# -- pure helpers ----------------------------------------------------------------------------------
+
+
+def test_point_in_view_accepts_rejects_and_detects_occlusion():
+    K = np.array([[100.0, 0, 50], [0, 100.0, 40], [0, 0, 1]])
+    T = np.eye(4)  # camera at the origin looking along +z
+    depth = np.full((80, 100), 5.0, np.float32)
+    ok, px, _ = point_in_view(np.array([0.0, 0.0, 2.0]), T, K, depth, 0.2)
+    assert ok and px == pytest.approx((50.0, 40.0))
+    assert not point_in_view(np.array([0.0, 0.0, -2.0]), T, K, depth, 0.2)[0]  # behind
+    assert not point_in_view(np.array([5.0, 0.0, 2.0]), T, K, depth, 0.2)[0]  # off to the side
+    near = np.full((80, 100), 1.0, np.float32)
+    ok, _, why = point_in_view(np.array([0.0, 0.0, 2.0]), T, K, near, 0.2)
+    assert not ok and "occluded" in why
+    invalid = np.zeros((80, 100), np.float32)  # no depth: nothing says it is hidden
+    assert point_in_view(np.array([0.0, 0.0, 2.0]), T, K, invalid, 0.2)[0]
+
+
+def test_best_torso_height_follows_the_object_height(robot_cfg):
+    t = robot_cfg.torso
+    high = best_torso_height(robot_cfg, "front", (0.0, 0.0, 0.0), np.array([0.6, 0.0, 1.6]), 9)
+    low = best_torso_height(robot_cfg, "front", (0.0, 0.0, 0.0), np.array([1.0, 0.0, 0.4]), 9)
+    assert high == pytest.approx(t.max_height_m)
+    assert low == pytest.approx(t.min_height_m)
+
+
+def test_path_blocked_ignores_the_inflation_around_the_robot():
+    data = np.zeros((40, 40), np.int8)
+    data[20, 30] = OCCUPIED
+    raw = OccupancyGrid(data, 0.05, (0.0, 0.0))
+    inflated = raw.inflate(0.3)
+    path = np.array([[0.2, 1.0], [1.9, 1.0]])
+    assert path_blocked(raw, inflated, path, (0.2, 1.0, 0.0), 0.3)  # runs through the obstacle
+    clear = np.array([[0.2, 0.2], [0.6, 0.2]])
+    assert not path_blocked(raw, inflated, clear, (0.2, 0.2, 0.0), 0.3)
+    # a path that starts inside the inflation (planner escape) and leaves it is not blocked
+    escape = np.array([[1.3, 1.0], [1.3, 0.2], [0.5, 0.2]])
+    assert inflated.values_at(escape[:1])[0] == OCCUPIED
+    assert not path_blocked(raw, inflated, escape, (1.3, 1.0, 0.0), 0.3)
+
+
+def test_heatmap_peak_point_back_projects_the_peak_pixel():
+    K = np.array([[100.0, 0, 50], [0, 100.0, 40], [0, 0, 1]])
+    T = np.eye(4)
+    T[:3, 3] = (1.0, 2.0, 3.0)
+    heat = np.zeros((80, 100), np.float32)
+    heat[40, 70] = 0.9
+    depth = np.full((80, 100), 2.0, np.float32)
+    np.testing.assert_allclose(heatmap_peak_point(heat, depth, K, T), [1.0 + 0.4, 2.0, 5.0])
+    depth[40, 70] = 0.0
+    assert heatmap_peak_point(heat, depth, K, T) is None  # no depth under the peak
+
+
+# -- the world model (real Mapper, synthetic camera, stand-in encoder) -----------------------------
+
+
+class RoomRig(FakeRig):
+    """The tracking camera of the synthetic box room (tests/test_tracking.py), seen from the fake base."""
+
+    def __init__(self, cfg, base: FakeBase, torso: FakeTorso) -> None:
+        super().__init__(cfg)
+        self.base, self.torso = base, torso
+        self.fail: Exception | None = None
+
+    @property
+    def camera_names(self) -> list[str]:
+        return [self.cfg.mapping.tracking_camera]
+
+    def capture(self):
+        from test_tracking import planar, rig
+
+        if self.fail is not None:
+            raise self.fail
+        x, y, yaw = self.base.planar()
+        return rig(self.cfg, time.monotonic(), planar(x, y, yaw), torso=self.torso.height())
+
+
+def test_world_model_maps_online_and_serves_the_skill(robot_cfg, tmp_path):
+    import torch
+    from language_standin import StandInEncoder
+
+    from skills.world_model import WorldModel, WorldModelSettings
+
+    base = FakeBase(robot_cfg, (0.2, 0.1, 0.0))
+    torso = FakeTorso(robot_cfg)
+    rig = RoomRig(robot_cfg, base, torso)
+    threads_before = torch.get_num_threads()
+    world = WorldModel(
+        robot_cfg, base, torso, rig, tmp_path, settings=WorldModelSettings(capture_hz=10.0, train_duty=0.3),
+        encoder=StandInEncoder(),
+    )  # fmt: skip
+    assert world.base_pose() is None and world.latest_view("front") is None
+    world.start()
+    world.start()  # nested: one more user
+    try:
+        assert torch.get_num_threads() == 1
+        assert world.wait_for_frames(3, timeout_s=20.0)
+        for _ in range(20):  # creep forward so the tracker makes keyframes and a trail
+            base.command(0.2, 0.0)
+            time.sleep(0.05)
+        assert world.wait_for_frames(2, timeout_s=20.0)
+        x, y, yaw = world.base_pose()
+        bx, by, byaw = base.planar()
+        assert math.hypot(x - bx, y - by) < 0.1 and abs(yaw - byaw) < 0.05  # tracked + wheel odometry
+        view = world.latest_view("front")
+        assert view.frame.rgb.ndim == 3 and view.T_world_cam.shape == (4, 4)
+        assert view.T_world_cam[2, 3] > 1.0  # the head camera, ~1.1 m up
+        st = world.stats()
+        assert st.frames >= 5 and st.keyframes >= 1 and st.gaussians > 0
+        raw, inflated = world.occupancy()
+        here = np.array([[bx, by]])
+        assert raw.values_at(here)[0] == 0  # where the robot has been is free
+        assert inflated.shape == raw.shape
+        q = world.query("red")
+        assert q.query == "red" and (q.found is False or q.point is not None)
+        world.stop()
+        assert world.running  # the first user still holds it
+    finally:
+        world.stop()
+        base.close()
+    assert not world.running
+    assert torch.get_num_threads() == threads_before
+
+
+def test_world_model_surfaces_a_capture_fault(robot_cfg, tmp_path):
+    from language_standin import StandInEncoder
+
+    from skills.world_model import WorldModel
+
+    base = FakeBase(robot_cfg, (0.0, 0.0, 0.0))
+    torso = FakeTorso(robot_cfg)
+    rig = RoomRig(robot_cfg, base, torso)
+    world = WorldModel(robot_cfg, base, torso, rig, tmp_path, encoder=StandInEncoder())
+    rig.fail = DriveFault("camera bus gone")
+    world.start()
+    try:
+        assert not world.wait_for_frames(1, timeout_s=2.0)
+        with pytest.raises(DriveFault, match="camera bus gone"):
+            world.check()
+    finally:
+        with pytest.raises(DriveFault):
+            world.stop()
+        base.close()
+
+
+# -- integration in simulation (slow: MuJoCo, the emulated drives and online mapping on the CPU) ---
+
+
+@pytest.mark.slow
+def test_find_object_in_the_simulated_kitchen(robot_cfg, tmp_path):
+    """The real stack: CANopen/serial drivers against the emulators, rendered cameras, online mapping
+    with the compact encoder, nav, the skill. The robot starts 1.65 m from the spray, facing it."""
+    from mapping.language.encoders import load_encoder
+    from skills.robots import open_robot
+    from skills.world_model import WorldModel
+
+    query = "stain remover spray"
+    # Loading the encoder holds the interpreter for seconds: do it before the drives are up.
+    encoder = load_encoder(robot_cfg.language)
+    with open_robot("sim", robot_cfg, scene="kitchen", start=(2.0, 1.6, math.pi)) as session:
+        world = WorldModel(
+            robot_cfg, session.base, session.torso, session.rig, tmp_path / "work", encoder=encoder
+        )
+        skill = FindObjectSkill(robot_cfg, session.base, session.torso, session.rig, world)
+        events: list[Progress] = []
+        try:
+            result = skill.run(FindObjectGoal(query, timeout_s=400.0), events.append)
+            truth = session.evaluate_goal(query)  # ground truth: evaluation only
+            world.save(tmp_path / "map")
+        finally:
+            world.close()
+    assert result.error_code is ErrorCode.NONE, result.message
+    assert {e.phase for e in events} >= {"scan", "localize", "plan", "navigate", "verify", "result"}
+    lo, hi = robot_cfg.navigation.standoff_m
+    # distance_to_object_m is to the object's box (the standoff is to its localized point): a margin
+    assert lo - 0.25 - 0.1 <= truth["distance_to_object_m"] <= hi + 0.25, truth
+    assert truth["facing_error_deg"] <= 20.0, truth
+    assert (tmp_path / "map").is_dir()
