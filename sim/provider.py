@@ -82,6 +82,7 @@ class SimSession:
     # --- lifecycle ----------------------------------------------------------------------------
     def start(self) -> SimSession:
         self._robot.start()
+        self._start_pose = self._robot.world.base_pose()  # the robot's map frame: odometry starts here
         self._sampler = threading.Thread(target=self._sample, name="sim-truth", daemon=True)
         self._sampler.start()
         return self
@@ -122,11 +123,24 @@ class SimSession:
             raise KeyError(f"unknown device {device!r}; devices are {sorted(emulators)}")
         emulators[device].inject_fault(fault)
 
-    def evaluate_goal(self, query: str) -> dict:
-        """Where the robot stands relative to the object ``query`` names (ground truth).
+    def map_to_world(self, xyz: np.ndarray) -> np.ndarray:
+        """(..., 3) points from the robot's map frame (its start pose, where odometry began) to the
+        simulator's world frame."""
+        x0, y0, yaw0 = self._start_pose
+        c, s = math.cos(yaw0), math.sin(yaw0)
+        p = np.asarray(xyz, float)
+        out = p.copy()
+        out[..., 0] = x0 + c * p[..., 0] - s * p[..., 1]
+        out[..., 1] = y0 + s * p[..., 0] + c * p[..., 1]
+        return out
+
+    def evaluate_goal(self, query: str, object_point: np.ndarray | None = None) -> dict:
+        """Where the robot stands relative to the object ``query`` names (ground truth), and how far
+        the robot's ``object_point`` (map frame) lies from that object's box.
 
         Returns ``{"object", "gt_object_center", "distance_to_object_m", "facing_error_deg",
-        "true_final_pose"}``; the object fields are None when the query names no scene object.
+        "object_point_error_m", "true_final_pose"}``; the object fields are None when the query names
+        no scene object.
         """
         x, y, yaw = self.true_pose()
         out: dict = {
@@ -134,6 +148,7 @@ class SimSession:
             "gt_object_center": None,
             "distance_to_object_m": None,
             "facing_error_deg": None,
+            "object_point_error_m": None,
             "true_final_pose": [x, y, yaw],
         }
         name = match_object(self.scene, query)
@@ -149,6 +164,9 @@ class SimSession:
             distance_to_object_m=floor_distance_to_box(np.array([x, y]), lo, hi),
             facing_error_deg=abs(math.degrees(err)),
         )
+        if object_point is not None:
+            p = self.map_to_world(np.asarray(object_point, float))
+            out["object_point_error_m"] = float(np.linalg.norm(np.maximum(np.maximum(lo - p, p - hi), 0.0)))
         return out
 
 

@@ -185,8 +185,11 @@ class RemoteSimSession:
     def true_trajectory(self) -> np.ndarray:
         return self._call("true_trajectory")
 
-    def evaluate_goal(self, query: str) -> dict:
-        return self._call("evaluate_goal", query)
+    def evaluate_goal(self, query: str, object_point: np.ndarray | None = None) -> dict:
+        return self._call("evaluate_goal", query, object_point)
+
+    def map_to_world(self, xyz: np.ndarray) -> np.ndarray:
+        return self._call("map_to_world", xyz)
 
     def inject_fault(self, device: str, fault: str) -> None:
         self._call("inject_fault", device, fault)

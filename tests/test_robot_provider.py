@@ -50,6 +50,12 @@ def test_session_exposes_hardware_and_measures_the_goal(robot_cfg, separate_proc
         assert ev["object"] == "kettle" and ev["distance_to_object_m"] > 0.5
         assert 0.0 <= ev["facing_error_deg"] <= 180.0
         assert robot.evaluate_goal("volleyball")["distance_to_object_m"] is None
+        # The robot's map frame starts at its start pose: a map point is compared in the world frame.
+        assert robot.map_to_world(np.array([1.0, 0.0, 0.5])) == pytest.approx([3.0, 2.0, 0.5])
+        c = np.array(ev["gt_object_center"])
+        assert robot.evaluate_goal("kettle", c - [2.0, 2.0, 0.0])["object_point_error_m"] == 0.0
+        far = robot.evaluate_goal("kettle", c - [2.0, 2.0, 0.0] + [0.0, 0.0, 3.0])["object_point_error_m"]
+        assert far > 2.0
 
 
 def test_remote_robot_drives_and_reports_faults_in_the_caller(robot_cfg):
