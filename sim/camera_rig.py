@@ -142,11 +142,14 @@ class SimCameraRig(CameraRig):
 
     def _capture(self, with_seg: bool) -> tuple[RigFrames, dict[str, RenderOutput]]:
         s = self.downscale
+        # The exposure instant is the world snapshot at the start of render_many, not its end: rendering
+        # takes 50-300 ms, which at 0.4 m/s would misplace the frame against the wheel odometry by cm.
+        clock_stamp = self._clock() if self._clock is not None else None
         outs = self.world.render_many(
             [(c.name, c.width // s, c.height // s) for c in self._cams], with_seg=with_seg
         )
         first = next(iter(outs.values()))
-        stamp = self._clock() if self._clock is not None else first.stamp
+        stamp = clock_stamp if clock_stamp is not None else first.stamp
         frames = {}
         for cam in self._cams:
             o = outs[cam.name]

@@ -269,3 +269,21 @@ def test_tracker_plus_backend_not_worse_than_tracker_on_7scenes(shared_data, rob
     assert e_be <= e_tr and be.loop_closures
     assert ba.rmse_after_px < ba.rmse_before_px
     assert sorted(updates[-1]) == list(range(len(ref))) and set(updates[-1][0]) == set(robot_cfg.camera_names)
+
+
+@pytest.mark.parametrize("enabled", [True, False])
+def test_bundle_adjustment_switch(robot_cfg, enabled):
+    """The --no-ba baseline: without BA the pose graph still runs but global BA never does."""
+    from test_tracking import planar as base_pose
+    from test_tracking import rig
+
+    tr = Tracker(robot_cfg)
+    be = Backend(robot_cfg, ba_every_n_keyframes=2, bundle_adjustment=enabled)
+    for i in range(4):
+        frames = rig(robot_cfg, 0.1 * i, base_pose(0.12 * i))
+        res = tr.track(frames)
+        assert res.keyframe.is_keyframe
+        be.add_keyframe(res, frames)
+    assert be.num_keyframes == 4 and len(be.poses()) == 4
+    assert len(be.ba_results) == (2 if enabled else 0)
+    np.testing.assert_allclose(be.tracked_pose(3), res.T_world_base)

@@ -39,10 +39,12 @@ def mapped(bag, robot_cfg, tmp_path_factory):
     events, rigs = [], []
     for rec in read_bag(bag):
         if isinstance(rec, Odometry):
-            assert mapper.add_odometry(rec)
+            mapper.add_odometry(rec)
         elif isinstance(rec, RigFrames):
             rigs.append(rec)
             events.append(mapper.add_frames(rec))
+    # A loaded recorder can read the same wheel reading twice (same stamp): counted, nothing else.
+    assert set(mapper.stats().rejected) <= {"odometry_stamp_not_increasing"}
     return mapper, events, rigs
 
 
@@ -53,17 +55,27 @@ def test_keyframes_reach_trainer_with_tracker_poses(mapped):
     s = mapper.stats()
     assert s.frames == s.tracked == len(rigs)
     assert s.keyframes == len(kf_events) >= 3
-    assert s.trainer_keyframes == len(CAMERAS) * s.keyframes
+    # Every tracker keyframe reaches the backend; those the keyframe policy passes (counted from the
+    # last training view) also train the splat, with every camera; the first always does.
+    training = [e for e in kf_events if e.trainer_keyframes]
+    assert kf_events[0].trainer_keyframes and len(training) >= 3
+    assert s.trainer_keyframes == len(CAMERAS) * len(training)
     assert s.gaussians > 0
     seen: set[int] = set()
+    optimized = mapper.backend.camera_poses()
     for e, rig in zip(events, rigs, strict=True):
         if e.backend_keyframe is None:
             assert e.trainer_keyframes == {}
             continue
+        if not e.trainer_keyframes:
+            continue
         assert set(e.trainer_keyframes) == set(CAMERAS)
         for cam, tid in e.trainer_keyframes.items():
             kf = mapper.trainer.store.keyframes[tid]
-            np.testing.assert_allclose(kf.T_world_cam, e.track.T_world_cam[cam], atol=1e-6)
+            # The trainer holds the backend's current pose of the view (updates follow every
+            # optimization), which stays close to what the tracker gave when it was added.
+            np.testing.assert_allclose(kf.T_world_cam, optimized[e.backend_keyframe][cam], atol=1e-9)
+            assert np.linalg.norm(kf.T_world_cam[:3, 3] - e.track.T_world_cam[cam][:3, 3]) < 0.02
             # Bag frames are native / 4 = robot.yaml image_downscale, so they train as given.
             h, w = rig.frames[cam].rgb.shape[:2]
             assert (kf.width, kf.height) == (w, h)
@@ -172,3 +184,120 @@ def test_map_build_cli_writes_a_loadable_map(bag, tmp_path, capsys):
 def test_map_build_cli_rejects_bad_input(tmp_path):
     with pytest.raises(map_cli.UsageError, match="metadata.yaml"):
         _legs_map(["map", "build", "--bag", str(tmp_path), "--out", str(tmp_path / "m")])
+
+
+# --- pose and map for other threads ------------------------------------------------------------------
+
+
+def _room_rig(cfg, stamp: float, T_world_base: np.ndarray) -> RigFrames:
+    from test_tracking import rig
+
+    return rig(cfg, stamp, T_world_base)
+
+
+def test_base_pose_composes_tracking_correction_and_wheel_motion(robot_cfg, tmp_path):
+    from hardware.diff_drive import planar_pose
+
+    mapper = Mapper(robot_cfg, tmp_path, cameras=["front"], language=False)
+    assert mapper.base_pose() is None
+    mapper.add_odometry(Odometry(0.0, 0.5, 0.2, 0.0, 0.0, 0.0))
+    event = mapper.add_frames(_room_rig(robot_cfg, 0.0, planar_pose(0.5, 0.2, 0.0)))
+    np.testing.assert_allclose(mapper.base_pose(), event.track.T_world_base, atol=1e-9)
+    # The wheels report 0.3 m forward and a 0.1 rad turn with no frame since: the pose follows them.
+    mapper.add_odometry(Odometry(0.5, 0.8, 0.2, 0.1, 0.6, 0.2))
+    np.testing.assert_allclose(mapper.base_pose(), planar_pose(0.8, 0.2, 0.1), atol=1e-6)
+    # A backend correction of the newest keyframe (e.g. a loop closure) moves the estimate with it.
+    shifted = planar_pose(0.1, -0.05, 0.0) @ mapper.backend.poses()[0]
+    mapper._on_base_poses({0: shifted})
+    np.testing.assert_allclose(mapper.base_pose(), planar_pose(0.1, -0.05, 0.0) @ planar_pose(0.8, 0.2, 0.1))
+
+
+def test_base_pose_and_gaussians_are_safe_to_read_while_mapping(robot_cfg, tmp_path):
+    import threading
+
+    from hardware.diff_drive import planar_pose
+
+    mapper = Mapper(robot_cfg, tmp_path, cameras=["front"], language=False)
+    mapper.start_training()
+    seen, errors, stop = [], [], threading.Event()
+
+    def reader() -> None:
+        try:
+            while not stop.is_set():
+                T = mapper.base_pose()
+                if T is not None:
+                    assert T.shape == (4, 4) and np.isfinite(T).all()
+                    seen.append(T[0, 3])
+                snap = mapper.gaussians()
+                assert snap.means.shape == (len(snap), 3)
+        except BaseException as e:
+            errors.append(e)
+
+    t = threading.Thread(target=reader)
+    t.start()
+    try:
+        for i in range(6):
+            mapper.add_odometry(Odometry(0.1 * i, 0.03 * i, 0.0, 0.0, 0.3, 0.0))
+            mapper.add_frames(_room_rig(robot_cfg, 0.1 * i, planar_pose(0.03 * i, 0.0, 0.0)))
+    finally:
+        stop.set()
+        t.join()
+        mapper.stop_training()
+    assert not errors and seen
+    assert mapper.base_pose()[0, 3] == pytest.approx(0.15, abs=0.01)
+
+
+def test_gaussians_snapshot_is_a_detached_activated_copy(mapped):
+    mapper, _, _ = mapped
+    snap = mapper.gaussians()
+    m = mapper.trainer.model
+    n = len(m)
+    assert len(snap) == n > 0
+    for name, shape in [("means", (n, 3)), ("scales", (n, 3)), ("quats", (n, 4)), ("opacities", (n,))]:
+        arr = getattr(snap, name)
+        assert arr.shape == shape and arr.dtype == np.float32
+    assert snap.colors.shape == (n, 3) and 0.0 <= snap.colors.min() and snap.colors.max() <= 1.0
+    assert 0.0 <= snap.opacities.min() and snap.opacities.max() <= 1.0
+    np.testing.assert_allclose(np.linalg.norm(snap.quats, axis=1), 1.0, atol=1e-5)
+    np.testing.assert_allclose(snap.scales, m.scales.detach().numpy(), rtol=1e-6)
+    snap.means[:] = 1e6  # a reader scribbling on its copy leaves the map alone
+    assert np.abs(m.means.detach().numpy()).max() < 1e5
+
+
+def test_resume_continues_training_a_saved_map(bag, tmp_path, capsys):
+    first, second = tmp_path / "map", tmp_path / "map2"
+    argv = [
+        "map",
+        "build",
+        "--bag",
+        str(bag),
+        "--out",
+        str(first),
+        "--train-seconds",
+        "1",
+        "--camera",
+        "front",
+    ]
+    assert _legs_map([*argv, "--json"]) == 0
+    built = json.loads(capsys.readouterr().out)
+    argv = ["map", "build", "--resume", str(first), "--out", str(second), "--train-seconds", "2", "--json"]
+    assert _legs_map(argv) == 0
+    resumed = json.loads(capsys.readouterr().out)
+    assert resumed["steps_before"] == built["training_steps"]
+    assert resumed["training_steps"] > built["training_steps"]
+    loaded = load_map(second, tmp_path / "loaded")
+    assert loaded.step_count == resumed["training_steps"]
+    assert len(loaded.store) == built["n_trainer_keyframes"]
+    with pytest.raises(map_cli.UsageError, match="--resume"):
+        _legs_map(["map", "build", "--resume", str(tmp_path / "nope"), "--out", str(tmp_path / "x")])
+
+
+def test_map_build_from_a_live_scene(tmp_path, capsys):
+    out = tmp_path / "map"
+    argv = ["map", "build", "--scene", "kitchen", "--max-duration", "3", "--downscale", "4"]
+    argv += ["--capture-hz", "2", "--train-seconds", "0", "--camera", "front", "--out", str(out), "--json"]
+    assert _legs_map(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["source"] == "scene kitchen" and summary["n_frames"] >= 4
+    assert summary["n_keyframes"] >= 1 and set(summary["rejected"]) <= {"odometry_stamp_not_increasing"}
+    assert len(load_map(out, tmp_path / "loaded").store) == summary["n_trainer_keyframes"]

@@ -334,3 +334,53 @@ def test_wheel_pose_is_extrapolated_with_its_velocity_between_slow_readings(robo
     assert res.source == "wheel" and np.allclose(res.T_world_base, planar(0.09), atol=1e-9)
     late = tr.track(rig(robot_cfg, 0.3 + tr.settings.max_odometry_gap_s, np.eye(4)))
     assert late.source in ("vo", "hold")  # beyond the gap the wheels give no prior at all
+
+
+# --- wide-basin fallbacks: PnP and relocalization -------------------------------------------------
+
+
+def test_fast_turn_beyond_vo_basin_is_tracked_by_pnp(robot_cfg):
+    """A 17 deg turn between frames (cv2.Odometry converges within ~5 deg): ORB + PnP-RANSAC + ICP
+    tracks it instead of losing the frame."""
+    tr = Tracker(robot_cfg)
+    tr.track(rig(robot_cfg, 0.0, np.eye(4)))
+    truth = planar(0.03, 0.0, 0.3)
+    res = tr.track(rig(robot_cfg, 0.1, truth))
+    assert res.source == "vo" and res.loss_reason is None
+    assert res.keyframe.is_keyframe and res.keyframe.reason == "tracking_pnp"
+    E = np.linalg.inv(truth) @ res.T_world_base
+    # The box room is nearly degenerate for sideways translation (two planes share the axis), so the
+    # translation bound is loose; the rotation is what cv2.Odometry could not recover.
+    assert rotation_deg(E[:3, :3]) < 0.5 and np.linalg.norm(E[:3, 3]) < 0.05
+    assert tr.stats.pnp_recoveries == 1 and not tr.stats.lost
+
+
+def test_pnp_recovers_a_large_7scenes_step(shared_data, robot_cfg):
+    seq = SevenScenesSequence(shared_data / "7scenes-redkitchen", downscale=2)
+    cam = robot_cfg.mapping.tracking_camera
+    (a, Ta), (b, Tb) = seq.rig_frames(150, cam), seq.rig_frames(180, cam)  # 19 deg, 13 cm apart
+    tr = Tracker(robot_cfg)
+    first = tr.track(a)
+    res = tr.track(b)
+    assert res.keyframe.reason == "tracking_pnp" and res.source == "vo"
+    est = np.linalg.inv(first.T_world_cam[cam]) @ res.T_world_cam[cam]
+    E = np.linalg.inv(np.linalg.inv(Ta) @ Tb) @ est
+    assert np.linalg.norm(E[:3, 3]) < 0.04 and rotation_deg(E[:3, :3]) < 1.5
+
+
+def test_lost_frame_then_relocalized_against_an_earlier_keyframe(robot_cfg):
+    """An unrelated view is a counted loss (pose held, new segment); when the robot's view returns,
+    the frame is relocalized by PnP against an earlier keyframe rather than continuing from the hold."""
+    name = robot_cfg.mapping.tracking_camera
+    tr = Tracker(robot_cfg)
+    tr.track(rig(robot_cfg, 0.0, np.eye(4)))
+    tr.track(rig(robot_cfg, 0.1, planar(0.12)))  # a translation keyframe
+    rgb2, depth2 = render_room(pose((1.5, 1.0, 0.5), (0.0, -0.4, 2.0)), texture_seed=3)
+    lost = tr.track(RigFrames(0.2, {name: CameraFrame(name, 0.2, rgb2, depth2, K_SYN.copy())}, 0.1))
+    assert lost.source == "hold" and lost.keyframe.reason == "new_segment"
+    truth = planar(0.02, 0.0, 0.05)
+    res = tr.track(rig(robot_cfg, 0.3, truth))
+    assert res.keyframe.reason == "relocalized" and res.source == "vo"
+    assert tr.stats.relocalizations == 1
+    E = np.linalg.inv(truth) @ res.T_world_base
+    assert np.linalg.norm(E[:3, 3]) < 0.05 and rotation_deg(E[:3, :3]) < 1.0

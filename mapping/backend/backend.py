@@ -59,8 +59,12 @@ class Backend:
         loop_settings: LoopClosureSettings | None = None,
         ba_settings: BundleAdjustmentSettings | None = None,
         ba_every_n_keyframes: int | None = None,
+        bundle_adjustment: bool = True,
     ) -> None:
+        """``bundle_adjustment=False`` leaves out the periodic global BA (the pose graph and loop
+        closures still run): the ``--no-ba`` baseline of the evaluation."""
         self.cfg = cfg
+        self.bundle_adjustment = bundle_adjustment
         self.camera = cfg.mapping.tracking_camera
         self.graph = PoseGraph(noise)
         self.loops = LoopClosureDetector(loop_settings)
@@ -108,9 +112,17 @@ class Backend:
         if accepted:
             self.graph.update(extra_iterations=2)
         self.loop_closures.extend(accepted)
-        if (kf + 1) % self.ba_every == 0:
+        if self.bundle_adjustment and (kf + 1) % self.ba_every == 0:
             self.run_bundle_adjustment()
         return kf
+
+    @property
+    def num_keyframes(self) -> int:
+        return len(self._kf)
+
+    def tracked_pose(self, kf: int) -> np.ndarray:
+        """The tracker's T_world_base (4, 4) of keyframe ``kf`` (before any optimization)."""
+        return self._kf[kf].T_world_base_tracked.copy()
 
     def run_bundle_adjustment(self) -> BundleAdjustmentResult:
         """Global BA over every keyframe so far; its poses replace the pose graph's estimate."""

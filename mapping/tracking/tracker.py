@@ -6,10 +6,15 @@ Fusion with wheel odometry (base_link in ``odom``, planar):
   (identity where no odometry has arrived), so map and odom agree until VO corrects wheel drift.
 - The tracking camera is tracked frame-to-keyframe with RGB-D VO; where that fails (cv2.Odometry
   converges only within ~5 deg), it is retried from the previous frame and the frame becomes a
-  keyframe ("tracking_weak"). Each estimate is checked for depth consistency (inlier ratio),
-  plausible size, and, where wheel odometry covers both stamps (interpolated, or extrapolated with
-  the reading's v and omega), agreement with the wheel motion over the same interval. cv2.Odometry
-  takes no initial guess, so the wheels act as a gate and a fallback, not as a prior.
+  keyframe ("tracking_weak"); where that fails too (fast turns), ORB features of the keyframe and the
+  frame are matched and the pose solved by PnP-RANSAC on the keyframe's depth, refined by ICP of the
+  two depth maps (wide basin, ~10x slower; "tracking_pnp", also a keyframe). Each estimate is
+  checked for depth consistency (inlier ratio), plausible size, and, where wheel odometry covers both
+  stamps (interpolated, or extrapolated with the reading's v and omega), agreement with the wheel
+  motion over the same interval. A frame none of that tracks is relocalized by PnP against the
+  ``reloc_keyframes`` keyframes before the current one ("relocalized", a keyframe). cv2.Odometry
+  takes no initial guess, so in the tracker the wheels act as a gate and a fallback; the backend
+  weighs them against VO as between-factors.
 - When VO fails any check, the step is flagged lost (reason counted) and the wheel motion since the
   keyframe is used instead (the pose is held where there is no odometry); the frame then starts a new
   keyframe segment so tracking resumes from it rather than drifting silently.
@@ -19,9 +24,10 @@ Fusion with wheel odometry (base_link in ``odom``, planar):
 from __future__ import annotations
 
 from bisect import bisect_left
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
 from hardware.config import RobotConfig
@@ -42,6 +48,8 @@ class TrackerSettings:
     wheel motion itself): largest VO-vs-wheel disagreement since the keyframe.
     max_odometry_gap_s: wheel readings are extrapolated at most this far to a frame stamp.
     depth_tolerance_m: depth agreement for an inlier.
+    pnp_features: ORB features per image for the PnP fallback; pnp_min_inliers: PnP inliers it needs.
+    reloc_keyframes: earlier keyframes a lost frame is relocalized against.
     """
 
     min_valid_depth: float = 0.2
@@ -53,6 +61,9 @@ class TrackerSettings:
     wheel_relative_tolerance: float = 0.2
     max_odometry_gap_s: float = 0.4
     depth_tolerance_m: float = 0.03
+    pnp_features: int = 800
+    pnp_min_inliers: int = 30
+    reloc_keyframes: int = 5
 
 
 @dataclass(frozen=True)
@@ -77,17 +88,21 @@ class TrackerStats:
     keyframes: int = 0
     segments: int = 0
     keyframe_retries: int = 0
+    pnp_recoveries: int = 0
+    relocalizations: int = 0
     rejected: Counter[str] = field(default_factory=Counter)
     lost: Counter[str] = field(default_factory=Counter)
 
 
-@dataclass(frozen=True)
+@dataclass
 class _Keyframe:
     stamp: float
     frame: VoFrame
     T_world_cam: np.ndarray
     torso_height: float
     T_odom_base: np.ndarray | None
+    rgb: np.ndarray
+    features: object | None = None  # ORB features for the PnP fallback, computed when first needed
 
 
 class Tracker:
@@ -96,6 +111,15 @@ class Tracker:
     def __init__(self, cfg: RobotConfig, settings: TrackerSettings | None = None) -> None:
         self.cfg = cfg
         self.settings = settings or TrackerSettings()
+        # Imported here: mapping.backend imports this module (TrackResult).
+        from mapping.backend import loop_closure
+
+        self._lc = loop_closure
+        s = self.settings
+        self._pnp_settings = loop_closure.LoopClosureSettings(
+            n_features=s.pnp_features, min_inliers=s.pnp_min_inliers
+        )
+        self._orb = cv2.ORB_create(s.pnp_features)
         self.camera = cfg.mapping.tracking_camera
         self.selector = KeyframeSelector(cfg.mapping.keyframe)
         self.stats = TrackerStats()
@@ -106,6 +130,7 @@ class Tracker:
         self._kf: _Keyframe | None = None
         self._last_stamp: float | None = None
         self._prev: _Keyframe | None = None  # the last accepted frame
+        self._recent: deque[_Keyframe] = deque(maxlen=self.settings.reloc_keyframes + 1)
 
     # --- wheel odometry -------------------------------------------------------------------------
     def add_odometry(self, odo: Odometry) -> bool:
@@ -231,6 +256,22 @@ class Tracker:
                 if loss2 is None:
                     T_kf_cam, loss, inliers, reason = T_kf_cam2, None, inliers2, "tracking_weak"
             if loss is not None:
+                T_kf_cam3, loss3, inliers3, overlap3 = self._estimate_pnp(kf, cam.rgb, frame, T_kf_cam_wheel)
+                if loss3 is None:
+                    self.stats.pnp_recoveries += 1
+                    T_kf_cam, loss, inliers, reason = T_kf_cam3, None, inliers3, "tracking_pnp"
+            for old in reversed(self._recent if loss is not None else []):
+                if old is kf:
+                    continue
+                T_old_cam, loss4, inliers4, _ = self._estimate_pnp(old, cam.rgb, frame, None)
+                if T_old_cam is None or loss4 is not None:
+                    continue
+                T_kf_cam4 = np.linalg.inv(kf.T_world_cam) @ old.T_world_cam @ T_old_cam
+                if self._loss_reason(False, inliers4, T_kf_cam4, T_kf_cam_wheel) is None:
+                    self.stats.relocalizations += 1
+                    T_kf_cam, loss, inliers, reason = T_kf_cam4, None, inliers4, "relocalized"
+                    break
+            if loss is not None:
                 if T_kf_cam_wheel is not None:
                     T_kf_cam, source = T_kf_cam_wheel, "wheel"
                 else:
@@ -252,11 +293,13 @@ class Tracker:
                 )
             T_world_base = T_world_cam @ np.linalg.inv(T_base_cam)
 
+        current = _Keyframe(rig.stamp, frame, T_world_cam, h, T_odom_base, cam.rgb)
         if decision.is_keyframe:
-            self._kf = _Keyframe(rig.stamp, frame, T_world_cam, h, T_odom_base)
+            self._kf = current
+            self._recent.append(current)
             self.stats.keyframes += 1
         self._last_stamp = rig.stamp
-        self._prev = _Keyframe(rig.stamp, frame, T_world_cam, h, T_odom_base)
+        self._prev = current
         self.stats.accepted += 1
         self._prune_odometry()
         return TrackResult(
@@ -280,6 +323,22 @@ class Tracker:
         T_kf_cam = None if est.T_dst_src is None else T_kf_src @ np.linalg.inv(est.T_dst_src)
         loss = self._loss_reason(est.T_dst_src is None, est.inlier_ratio, T_kf_cam, T_kf_cam_wheel)
         return T_kf_cam, loss, est.inlier_ratio, est.overlap
+
+    def _estimate_pnp(
+        self, kf: _Keyframe, rgb: np.ndarray, frame: VoFrame, T_kf_cam_wheel: np.ndarray | None
+    ) -> tuple[np.ndarray | None, str | None, float, float]:
+        """ORB + PnP-RANSAC (ICP-refined) from keyframe ``kf`` to the current ``frame`` (rgb (H, W, 3));
+        same outputs and checks as :meth:`_estimate`."""
+        assert self._vo is not None
+        lc, ps = self._lc, self._pnp_settings
+        if kf.features is None:
+            kf.features = lc.extract_features(self._orb, kf.rgb, kf.frame.depth, kf.frame.K, ps)
+        cur = lc.extract_features(self._orb, rgb, frame.depth, frame.K, ps)
+        v = lc.verify(kf.features, cur, ps)
+        if v is None:
+            return None, "vo_failed", 0.0, 0.0
+        inliers, overlap = self._vo.consistency(kf.frame, frame, np.linalg.inv(v.T_a_b))
+        return v.T_a_b, self._loss_reason(False, inliers, v.T_a_b, T_kf_cam_wheel), inliers, overlap
 
     def _loss_reason(
         self, failed: bool, inliers: float, T_kf_cam: np.ndarray | None, T_kf_cam_wheel: np.ndarray | None
