@@ -1,20 +1,24 @@
 """Forward+backward time of the torch tile rasterizer at the mapping resolution (212 x 120).
 
 Random Gaussians in a room-like volume in front of the camera (5 x 3 m, 1-6 m deep), RGB features,
-16 x 16 tiles, 64 Gaussians per tile, with and without ``torch.compile`` of the blend core.
-Run as ``python benchmarks/bench_rasterize.py`` or ``pytest benchmarks/bench_rasterize.py -m slow -s``.
+16 x 16 tiles, with the native C blend kernel and the torch one, at the trainer's per-tile cap
+(1024, effectively uncapped) and at 64 (the torch kernel's cost grows with the cap: it is dense over
+(tiles, pixels, cap)). Run as ``python benchmarks/bench_rasterize.py`` or
+``pytest benchmarks/bench_rasterize.py -m slow -s``.
 """
 
 from __future__ import annotations
 
 import os
-import platform
-import time
 
-import pytest
-import torch
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # see bench_splat.py: no spinning on a shared CPU
+import platform  # noqa: E402
+import time  # noqa: E402
 
-from mapping.splat import rasterize
+import pytest  # noqa: E402
+import torch  # noqa: E402
+
+from mapping.splat import rasterize  # noqa: E402
 
 WIDTH, HEIGHT = 212, 120
 
@@ -33,15 +37,16 @@ def room_scene(n: int, seed: int = 0) -> list[torch.Tensor]:
     return [t.requires_grad_() for t in (means, quats, scales, opacities, features)]
 
 
-def measure(n: int, compiled: bool, repeats: int = 7, warmup: int = 3) -> dict:
-    """Median and best forward+backward milliseconds for N Gaussians (warm-up absorbs compiling)."""
+def measure(n: int, kernel: str, max_per_tile: int, repeats: int = 7, warmup: int = 2) -> dict:
+    """Median and best forward+backward milliseconds for N Gaussians."""
     params = room_scene(n)
     K = torch.tensor([[120.0, 0, WIDTH / 2], [0, 120.0, HEIGHT / 2], [0, 0, 1]])
     V = torch.eye(4)
     times = []
     for i in range(warmup + repeats):
         t0 = time.perf_counter()
-        out = rasterize(*params, V, K, WIDTH, HEIGHT, backend="torch", compile_blend=compiled)
+        out = rasterize(*params, V, K, WIDTH, HEIGHT, backend="torch", max_per_tile=max_per_tile,
+                        blend_kernel=kernel)  # fmt: skip
         (out.features.sum() + out.depth.mean() + out.alpha.sum()).backward()
         if i >= warmup:
             times.append(time.perf_counter() - t0)
@@ -50,7 +55,8 @@ def measure(n: int, compiled: bool, repeats: int = 7, warmup: int = 3) -> dict:
     times.sort()
     return {
         "gaussians": n,
-        "compiled": compiled,
+        "kernel": kernel,
+        "max_per_tile": max_per_tile,
         "ms": round(1000 * times[len(times) // 2], 1),
         "min_ms": round(1000 * times[0], 1),
         "visible": out.meta.visible,
@@ -61,20 +67,16 @@ def measure(n: int, compiled: bool, repeats: int = 7, warmup: int = 3) -> dict:
 
 def run_all() -> list[dict]:
     rows = []
-    for compiled in (False, True):
+    for kernel, max_per_tile in (("native", 1024), ("native", 64), ("torch", 64)):
         for n in (30_000, 100_000):
-            try:
-                rows.append(measure(n, compiled))
-            except Exception as exc:  # torch.compile needs a working C++ toolchain; report, don't hide
-                rows.append(
-                    {"gaussians": n, "compiled": compiled, "error": f"{type(exc).__name__}: {exc}"[:200]}
-                )
+            rows.append(measure(n, kernel, max_per_tile))
     return rows
 
 
 def machine() -> str:
     cpu = platform.processor() or platform.machine()
-    return f"{cpu}, {os.cpu_count()} CPUs, torch {torch.__version__}, {torch.get_num_threads()} threads"
+    load, threads = os.getloadavg()[0], torch.get_num_threads()
+    return f"{cpu}, {os.cpu_count()} CPUs, load {load:.1f}, torch {torch.__version__}, {threads} threads"
 
 
 @pytest.mark.slow
@@ -83,7 +85,8 @@ def test_bench_rasterize():
     print(machine())
     for row in rows:
         print(row)
-    assert all("ms" in row for row in rows if not row["compiled"])
+    native, torch_64 = rows[2], rows[4]  # both at max_per_tile 64, 30k Gaussians
+    assert native["ms"] < torch_64["ms"]
 
 
 if __name__ == "__main__":

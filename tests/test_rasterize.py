@@ -7,7 +7,7 @@ import math
 import pytest
 import torch
 
-from mapping.splat import rasterize
+from mapping.splat import native, rasterize
 from mapping.splat.blend import blend_tiles
 from mapping.splat.reference import rasterize_dense
 
@@ -130,6 +130,54 @@ def test_blend_rules_termination_clamp_skip():
         blend_tiles(
             *flat_splats(torch.ones(2, dtype=F64))[:2], torch.zeros(1, 3, 3), torch.ones(1, 2), values
         )
+
+
+needs_native = pytest.mark.skipif(
+    not native.available(), reason=f"native blend kernel not built: {native.unavailable_reason()}"
+)
+
+
+@needs_native
+def test_native_blend_kernel_matches_torch_kernel():
+    """Same outputs and gradients, including clamped, skipped, terminated and padded slots."""
+    g = torch.Generator().manual_seed(3)
+    t, p, m, c = 5, 40, 60, 4
+    pix = torch.rand(t, p, 2, generator=g) * 8
+    uv = torch.rand(t, m, 2, generator=g) * 10 - 1
+    r = torch.rand(t, m, 3, generator=g)
+    conics = torch.stack([0.05 + r[..., 0], 0.05 * (r[..., 1] - 0.5), 0.05 + r[..., 2]], -1)
+    opacities = torch.rand(t, m, generator=g) * 0.9 + 0.05
+    opacities[:, :3] = 1.5  # clamped to 0.99 near their centres
+    opacities[:, 3] = 0.002  # always below 1/255: skipped
+    opacities[:, -7:] = 0.0  # padding
+    values = torch.rand(t, m, c, generator=g)
+    results = {}
+    for kernel in ("torch", "native"):
+        inputs = [x.clone().requires_grad_() for x in (uv, conics, opacities, values)]
+        out, t_final = blend_tiles(pix, *inputs, kernel=kernel)
+        loss = (out * torch.linspace(-1, 2, c)).sum() + (out[..., 0] ** 2).sum() + 1.7 * t_final.sum()
+        results[kernel] = (out, t_final, *torch.autograd.grad(loss, inputs))
+    assert results["torch"][1].min() < 1e-3  # some pixels terminate early
+    names = ("out", "T", "uv", "conics", "opacities", "values")
+    for name, a, b in zip(names, *results.values(), strict=True):
+        torch.testing.assert_close(b, a, rtol=1e-4, atol=2e-5, msg=lambda msg, n=name: f"{n}: {msg}")
+
+
+@needs_native
+def test_rasterize_native_and_torch_kernels_agree_float32():
+    params = [p.detach().float().requires_grad_() for p in random_scene(300, 3, seed=7)]
+    V, K = look_at(*POSES[1], dtype=torch.float32), intrinsics(torch.float32)
+    grads = {}
+    for kernel in ("torch", "native"):
+        out = rasterize(*params, V, K, W, H, max_per_tile=300, blend_kernel=kernel)
+        images = (out.features, out.depth, out.alpha)
+        grads[kernel] = (*images, *torch.autograd.grad(sum(img.sum() for img in images), params))
+    for a, b in zip(*grads.values(), strict=True):
+        torch.testing.assert_close(b, a, rtol=1e-3, atol=1e-4)
+    with pytest.raises(ValueError, match="blend kernel"):
+        rasterize(*params, V, K, W, H, blend_kernel="cuda")
+    with pytest.raises(ValueError, match="float32"):
+        rasterize(*[p.double() for p in params], V.double(), K.double(), W, H, blend_kernel="native")
 
 
 def test_single_gaussian_peak_and_profile():

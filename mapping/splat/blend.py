@@ -7,13 +7,17 @@ compositing stops before the Gaussian that would push the transmittance below 1e
 Gradients are the exact derivatives of that piecewise function: zero where alpha is clamped or
 skipped (the 3DGS CUDA kernel passes the gradient through the 0.99 clamp; we do not).
 
-A native kernel can replace :class:`BlendTiles` (same inputs, outputs and gradients) without
-touching callers.
+Two implementations of the same function: the native C kernel (:mod:`mapping.splat.native`;
+per-pixel loops with early termination, float32, CPU; the default where it builds) and the torch
+kernels here (dense (T, P, M) tensors, any dtype or device; the readable reference, and the
+fallback). Tests check both against each other and the torch one against a dense reference.
 """
 
 from __future__ import annotations
 
 import torch
+
+from mapping.splat import native as _native
 
 ALPHA_MIN = 1.0 / 255.0
 ALPHA_MAX = 0.99
@@ -81,35 +85,45 @@ def _backward(pix, uv, conics, opacities, values, g_out, g_t) -> tuple[torch.Ten
     return g_uv, g_conics, g_opacities, g_values
 
 
-_compiled: dict[str, object] = {}
-
-
-def _kernels(compiled: bool) -> tuple:
-    """The (forward, backward) pair, compiled once per process on first request."""
-    if not compiled:
-        return _forward, _backward
-    if not _compiled:
-        _compiled["fwd"] = torch.compile(_forward, dynamic=True)
-        _compiled["bwd"] = torch.compile(_backward, dynamic=True)
-    return _compiled["fwd"], _compiled["bwd"]
+KERNELS = ("auto", "native", "torch")
 
 
 class BlendTiles(torch.autograd.Function):
     """Autograd Function: (pix, uv, conics, opacities, values) -> (out (T,P,C), T_final (T,P))."""
 
     @staticmethod
-    def forward(ctx, pix, uv, conics, opacities, values, compiled: bool = False):
-        fwd, _ = _kernels(compiled)
-        out, t_final = fwd(pix, uv, conics, opacities, values)
-        ctx.save_for_backward(pix, uv, conics, opacities, values)
-        ctx.compiled = compiled
+    def forward(ctx, pix, uv, conics, opacities, values, native: bool):
+        ctx.native = native
+        if native:
+            inputs = [x.contiguous() for x in (pix, uv, conics, opacities, values)]
+            out, t_final, n_used = _native.forward(*inputs)
+            ctx.save_for_backward(*inputs, t_final, n_used)
+        else:
+            out, t_final = _forward(pix, uv, conics, opacities, values)
+            ctx.save_for_backward(pix, uv, conics, opacities, values)
         return out, t_final
 
     @staticmethod
     def backward(ctx, g_out: torch.Tensor, g_t: torch.Tensor):
-        _, bwd = _kernels(ctx.compiled)
-        grads = bwd(*ctx.saved_tensors, g_out.contiguous(), g_t.contiguous())
+        kernel = _native.backward if ctx.native else _backward
+        grads = kernel(*ctx.saved_tensors, g_out.contiguous(), g_t.contiguous())
         return None, *grads, None
+
+
+def use_native(kernel: str, *tensors: torch.Tensor) -> bool:
+    """Resolve ``kernel`` ("auto", "native", "torch") for these inputs; "native" raises if it can't run."""
+    if kernel not in KERNELS:
+        raise ValueError(f"blend kernel must be one of {KERNELS}, got {kernel!r}")
+    if kernel == "torch":
+        return False
+    fits = all(t.dtype == torch.float32 and t.device.type == "cpu" for t in tensors)
+    if kernel == "native":
+        if not fits:
+            raise ValueError("the native blend kernel needs float32 CPU tensors")
+        if not _native.available():
+            raise RuntimeError(f"the native blend kernel could not be built: {_native.unavailable_reason()}")
+        return True
+    return fits and _native.available()
 
 
 def blend_tiles(
@@ -118,7 +132,7 @@ def blend_tiles(
     conics: torch.Tensor,
     opacities: torch.Tensor,
     values: torch.Tensor,
-    compiled: bool = False,
+    kernel: str = "auto",
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Evaluate and composite depth-sorted 2D Gaussians front to back, independently per tile.
 
@@ -127,7 +141,7 @@ def blend_tiles(
     conics: (T, M, 3) inverse 2D covariances (a, b, c) of [[a, b], [b, c]].
     opacities: (T, M) in [0, 1]; padding slots have opacity 0.
     values: (T, M, C) per-Gaussian channels to composite (features, depth, ...).
-    compiled: run forward and backward through ``torch.compile``.
+    kernel: "native" (C, float32 CPU), "torch", or "auto" (native when it applies and builds).
     Returns out (T, P, C) = sum_i w_i values_i and the final transmittance (T, P).
     """
     if uv.dim() != 3 or uv.shape[2] != 2:
@@ -142,4 +156,5 @@ def blend_tiles(
     for name, tensor, ok, shape in checks:
         if not ok:
             raise ValueError(f"{name} must have shape {shape} to match uv, got {tuple(tensor.shape)}")
-    return BlendTiles.apply(pix, uv, conics, opacities, values, compiled)
+    native = use_native(kernel, pix, uv, conics, opacities, values)
+    return BlendTiles.apply(pix, uv, conics, opacities, values, native)

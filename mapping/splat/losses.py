@@ -5,10 +5,10 @@ Images are (H, W, 3) float tensors in [0, 1]; depth (H, W) metres with 0 = inval
 
 from __future__ import annotations
 
+import functools
 import math
 
 import torch
-import torch.nn.functional as F
 
 _SSIM_WINDOW = 11
 _SSIM_SIGMA = 1.5
@@ -21,29 +21,35 @@ def l1(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return (pred - target).abs().mean()
 
 
-def _window(channels: int, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
-    x = torch.arange(_SSIM_WINDOW, dtype=dtype, device=device) - (_SSIM_WINDOW - 1) / 2
+@functools.lru_cache(maxsize=16)
+def _blur_matrix(n: int, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    """(n, n) banded matrix B with (B @ v) = v convolved with the 11-tap Gaussian, zero padded."""
+    x = torch.arange(_SSIM_WINDOW, dtype=torch.float64) - (_SSIM_WINDOW - 1) / 2
     g = torch.exp(-(x**2) / (2 * _SSIM_SIGMA**2))
     g = g / g.sum()
-    return (g[:, None] * g[None, :]).expand(channels, 1, _SSIM_WINDOW, _SSIM_WINDOW).contiguous()
+    offset = torch.arange(n)[None, :] - torch.arange(n)[:, None] + _SSIM_WINDOW // 2  # j - i + 5
+    inside = (offset >= 0) & (offset < _SSIM_WINDOW)
+    band = torch.where(inside, g[offset.clamp(0, _SSIM_WINDOW - 1)], torch.zeros(()))
+    return band.to(dtype=dtype, device=device)
 
 
 def ssim(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Mean SSIM of two (H, W, C) images (11x11 Gaussian window, sigma 1.5, as 3DGS)."""
+    """Mean SSIM of two (H, W, C) images (11x11 Gaussian window, sigma 1.5, zero padding, as 3DGS)."""
     if pred.shape != target.shape or pred.dim() != 3:
         raise ValueError(f"ssim needs two (H, W, C) images of equal shape, got {pred.shape}, {target.shape}")
-    c = pred.shape[2]
-    x, y = pred.permute(2, 0, 1)[None], target.permute(2, 0, 1)[None]
-    w = _window(c, pred.dtype, pred.device)
-    pad = _SSIM_WINDOW // 2
-
-    def blur(t: torch.Tensor) -> torch.Tensor:
-        return F.conv2d(t, w, padding=pad, groups=c)
-
-    mu_x, mu_y = blur(x), blur(y)
-    sxx = blur(x * x) - mu_x**2
-    syy = blur(y * y) - mu_y**2
-    sxy = blur(x * y) - mu_x * mu_y
+    h, w, c = pred.shape
+    # The separable window as two banded matrix products (much faster than depthwise conv2d on
+    # the CPU), applied to all five local moments at once: (H, W, 5C) -> (H, W, 5C).
+    stack = torch.cat([pred, target, pred * pred, target * target, pred * target], dim=2)
+    rows = _blur_matrix(h, pred.dtype, pred.device)
+    cols = _blur_matrix(w, pred.dtype, pred.device)
+    k = stack.shape[2]
+    blurred = (rows @ stack.reshape(h, w * k)).reshape(h, w, k).transpose(0, 1)  # (W, H, 5C)
+    blurred = (cols @ blurred.reshape(w, h * k)).reshape(w, h, k).transpose(0, 1)  # (H, W, 5C)
+    mu_x, mu_y, e_xx, e_yy, e_xy = blurred.split(c, dim=2)
+    sxx = e_xx - mu_x**2
+    syy = e_yy - mu_y**2
+    sxy = e_xy - mu_x * mu_y
     num = (2 * mu_x * mu_y + _C1) * (2 * sxy + _C2)
     den = (mu_x**2 + mu_y**2 + _C1) * (sxx + syy + _C2)
     return (num / den).mean()

@@ -12,6 +12,9 @@ Adding or removing Gaussians keeps the Adam state of every parameter aligned wit
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import numpy as np
 import torch
 
 PARAM_NAMES = ("means", "log_scales", "quats", "raw_opacities", "sh_dc", "sh_rest")
@@ -89,6 +92,24 @@ def inverse_sigmoid(x: torch.Tensor) -> torch.Tensor:
     return torch.log(x / (1.0 - x))
 
 
+@dataclass(frozen=True)
+class GaussianSnapshot:
+    """A detached copy of the map's Gaussians (world frame, metres) for readers outside the trainer.
+
+    means (N, 3) float32; scales (N, 3) float32 linear standard deviations; quats (N, 4) float32 unit
+    wxyz; opacities (N,) float32 in [0, 1]; colors (N, 3) float32 in [0, 1] (SH degree 0 only).
+    """
+
+    means: np.ndarray
+    scales: np.ndarray
+    quats: np.ndarray
+    opacities: np.ndarray
+    colors: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.means)
+
+
 class GaussianModel:
     """N Gaussians as leaf tensors (``params[name]``) plus the Adam optimizer that trains them.
 
@@ -116,7 +137,9 @@ class GaussianModel:
         }
         self.params = {name: torch.zeros(shapes[name], requires_grad=True) for name in PARAM_NAMES}
         self.optimizer = torch.optim.Adam(
-            [{"params": [self.params[n]], "lr": lrs[n], "name": n} for n in PARAM_NAMES], eps=1e-15
+            [{"params": [self.params[n]], "lr": lrs[n], "name": n} for n in PARAM_NAMES],
+            eps=1e-15,
+            fused=True,  # one kernel per parameter instead of a chain of elementwise ops
         )
 
     def __len__(self) -> int:
@@ -209,6 +232,18 @@ class GaussianModel:
         """Re-project quats onto the unit sphere (after an optimizer step)."""
         q = self.params["quats"]
         q.copy_(torch.nn.functional.normalize(q, dim=-1))
+
+    @torch.no_grad()
+    def snapshot(self) -> GaussianSnapshot:
+        """A :class:`GaussianSnapshot` copy (take it under the trainer's lock while training runs)."""
+
+        def arr(t: torch.Tensor) -> np.ndarray:
+            return t.detach().to("cpu", torch.float32).numpy().copy()
+
+        dc = torch.clamp(self.params["sh_dc"] * SH_C0 + 0.5, 0.0, 1.0)
+        return GaussianSnapshot(
+            arr(self.means), arr(self.scales), arr(self.quats), arr(self.opacities), arr(dc)
+        )
 
     def tensors(self) -> dict[str, torch.Tensor]:
         """Parameters and Adam moments as plain tensors (``adam.<name>.exp_avg`` etc.)."""

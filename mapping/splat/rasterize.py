@@ -96,8 +96,8 @@ def rasterize(
     background: torch.Tensor | None = None,
     backend: str = "auto",
     tile_size: int = 16,
-    max_per_tile: int = 64,
-    compile_blend: bool = False,
+    max_per_tile: int = 1024,
+    blend_kernel: str = "auto",
 ) -> RasterOutput:
     """Render N Gaussians into one pinhole camera.
 
@@ -107,7 +107,7 @@ def rasterize(
     at (u + 0.5, v + 0.5); background (C,) or None (zeros).
     backend: "torch" (tile rasterizer), "gsplat" (CUDA; needs gsplat), or "auto" (gsplat when the
     inputs are on CUDA and gsplat imports, else torch). ``tile_size``/``max_per_tile``/
-    ``compile_blend`` apply to the torch backend only.
+    ``blend_kernel`` (see :func:`mapping.splat.blend.blend_tiles`) apply to the torch backend only.
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
@@ -127,7 +127,7 @@ def rasterize(
         raise ValueError(f"tile_size and max_per_tile must be positive, got {tile_size}, {max_per_tile}")
     return _rasterize_torch(
         means, quats, scales, opacities, features, viewmat, K, width, height,
-        near, far, background, tile_size, max_per_tile, compile_blend,
+        near, far, background, tile_size, max_per_tile, blend_kernel,
     )  # fmt: skip
 
 
@@ -172,7 +172,7 @@ def _with_sentinel(t: torch.Tensor) -> torch.Tensor:
 
 def _rasterize_torch(
     means, quats, scales, opacities, features, viewmat, K, width, height,
-    near, far, background, tile_size, max_per_tile, compile_blend,
+    near, far, background, tile_size, max_per_tile, blend_kernel,
 ) -> RasterOutput:  # fmt: skip
     proj = project_gaussians(means, quats, scales, opacities, viewmat, K, width, height, near, far)
     if proj.means2d.requires_grad:
@@ -199,7 +199,7 @@ def _rasterize_torch(
     pix_y = (ty.reshape(-1, 1) * tile_size + py.reshape(1, -1)).to(dtype) + 0.5
     pix = torch.stack([pix_x, pix_y], -1)  # (T, P, 2)
 
-    out, t_final = blend_tiles(pix, uv, conic, opac, values, compiled=compile_blend)
+    out, t_final = blend_tiles(pix, uv, conic, opac, values, kernel=blend_kernel)
 
     def to_image(t: torch.Tensor) -> torch.Tensor:  # (T, P, ...) -> (H, W, ...)
         tail = t.shape[2:]

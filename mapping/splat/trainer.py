@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -62,7 +64,7 @@ class TrainerConfig:
     split_scale_m: float = 0.05  # Gaussians larger than this split, smaller ones clone
     prune_opacity: float = 0.005
     prune_scale_m: float = 0.5
-    max_per_tile: int = 128
+    max_per_tile: int = 1024  # the native kernel stops per pixel at T < 1e-4, so a high cap is cheap
     cache_size: int = 16
     recent_boost: float = 2.0  # extra sampling weight of the newest keyframe
     recent_window: float = 5.0  # keyframes over which that boost decays (e-folding)
@@ -218,6 +220,14 @@ class Trainer:
         self._stop = threading.Event()
         self._error: BaseException | None = None
         self.last_result: StepResult | None = None
+        self._co_trainers: list[tuple[Callable[[Trainer], object], int]] = []
+        self.duty_cycle = 1.0  # share of wall time the background loop computes, in (0, 1]
+
+    def add_co_trainer(self, fn: Callable[[Trainer], object], every: int) -> None:
+        """Call ``fn(self)`` under the lock after every ``every``-th background step (language field)."""
+        if every < 1:
+            raise ValueError(f"co-trainer 'every' must be >= 1, got {every}")
+        self._co_trainers.append((fn, every))
 
     # Keyframes ---------------------------------------------------------------------------------
     def add_keyframe(self, rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray) -> int:
@@ -423,8 +433,16 @@ class Trainer:
                 if len(self.model) == 0:
                     self._stop.wait(0.01)
                     continue
+                t0 = time.perf_counter()
                 self.step()
-                self._stop.wait(0.001)  # let add_keyframe/update_keyframe_poses take the lock
+                for fn, every in self._co_trainers:
+                    if self.step_count % every == 0:
+                        with self.lock:
+                            fn(self)
+                busy = time.perf_counter() - t0
+                # Idle so that computing takes at most duty_cycle of the wall time (and always a little,
+                # to let add_keyframe/update_keyframe_poses take the lock).
+                self._stop.wait(max(0.001, busy * (1.0 - self.duty_cycle) / self.duty_cycle))
         except BaseException as exc:  # surfaced by stop(); a dead trainer must not fail silently
             self._error = exc
 
