@@ -3,6 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
+export OMP_WAIT_POLICY ?= PASSIVE  # spinning OpenMP workers starve everything else on 2 cores
 
 .PHONY: setup test lint demo bench clean
 

@@ -26,6 +26,7 @@ from sim.scene import Scene, load_scene
 
 START_TIMEOUT_S = 120.0
 PARENT_POLL_S = 1.0
+DRIVER_NICE = -10  # the robot process outranks the robot software's training threads
 
 
 class RemoteError(RuntimeError):
@@ -207,6 +208,10 @@ def _serve(
     and captures here, until the parent says close or goes away."""
     from sim.provider import SimSession
 
+    try:  # the drives' real-time threads first, as on a robot's RT kernel (needs privileges)
+        os.setpriority(os.PRIO_PROCESS, 0, DRIVER_NICE)
+    except OSError:
+        pass
     try:
         session = SimSession(cfg, scene, **options).start()
     except BaseException as e:

@@ -10,11 +10,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from importlib.metadata import entry_points
 from typing import Any
 
 from hardware.config import ConfigError
+
+# Spinning OpenMP workers (the default) cost ~9x per training step on a shared 2-core CPU; set before any
+# plugin imports torch.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -44,7 +49,10 @@ def build_parser() -> argparse.ArgumentParser:
         try:
             register = ep.load()
         except Exception as e:  # one broken plugin (e.g. a missing optional dependency) keeps the rest usable
-            print(f"legs: warning: command group {ep.name!r} unavailable: {type(e).__name__}: {e}", file=sys.stderr)
+            print(
+                f"legs: warning: command group {ep.name!r} unavailable: {type(e).__name__}: {e}",
+                file=sys.stderr,
+            )
             continue
         register(sub)
     return parser
