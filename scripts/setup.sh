@@ -55,5 +55,6 @@ fi
 log "installing pinned dependencies (requirements.lock)"
 $PIP install -q -r requirements.lock
 $PIP install -q --no-deps --no-build-isolation -e .
+bash scripts/build_ros_interfaces.sh  # the ROS 2 FindObject action (skills/ros2/legs_interfaces)
 echo "$want" > $STAMP
 log "done"
