@@ -22,6 +22,7 @@ import json
 import os
 import shutil
 import uuid
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -53,7 +54,8 @@ def gaussians_to_ply_array(model: GaussianModel) -> np.ndarray:
     """(N,) structured float32 array of the model in 3DGS ply order."""
     p = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in model.params.items()}
     n = len(model)
-    rest = p["sh_rest"].transpose(0, 2, 1).reshape(n, -1)  # (N, 3, K-1): channel-major as 3DGS
+    k1 = p["sh_rest"].shape[1]
+    rest = p["sh_rest"].transpose(0, 2, 1).reshape(n, 3 * k1)  # (N, 3, K-1): channel-major as 3DGS
     cols = [p["means"], np.zeros((n, 3), np.float32), p["sh_dc"], rest, p["raw_opacities"][:, None]]
     cols += [p["log_scales"], p["quats"]]
     flat = np.concatenate(cols, axis=1)
@@ -121,7 +123,7 @@ def _fsync_tree(folder: Path) -> None:
         os.close(fd)
 
 
-def _write_map(trainer: Trainer, folder: Path) -> None:
+def _write_map(trainer: Trainer, folder: Path, extra_writers: Sequence[Callable[[Path], None]] = ()) -> None:
     folder.mkdir(parents=True)
     kf_dir = folder / "keyframes"
     kf_dir.mkdir()
@@ -153,17 +155,24 @@ def _write_map(trainer: Trainer, folder: Path) -> None:
             )
         (folder / "keyframes.json").write_text(json.dumps({"keyframes": entries}, indent=1))
         (folder / "config.yaml").write_text(yaml.safe_dump(trainer.config.to_dict(), sort_keys=False))
+        for write in extra_writers:  # e.g. the language field (mapping.language.persistence.save_language)
+            write(folder)
 
 
-def save_map(trainer: Trainer, path: Path | str) -> Path:
-    """Save the trainer's map to folder ``path`` atomically (replacing an existing map there)."""
+def save_map(
+    trainer: Trainer, path: Path | str, extra_writers: Sequence[Callable[[Path], None]] = ()
+) -> Path:
+    """Save the trainer's map to folder ``path`` atomically (replacing an existing map there).
+
+    ``extra_writers``: functions writing more files into the new map folder, under the trainer's lock.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tag = uuid.uuid4().hex[:8]
     tmp = path.parent / f".{path.name}.tmp-{tag}"
     old = path.parent / f".{path.name}.old-{tag}"
     try:
-        _write_map(trainer, tmp)
+        _write_map(trainer, tmp, extra_writers)
         _fsync_tree(tmp)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -11,27 +11,41 @@ Training resolution: robot.yaml ``mapping.image_downscale`` is relative to each 
 ``resolution``; frames that arrive already smaller (e.g. a bag recorded at native / 4) are reduced
 only by what remains, ``max(1, round(frame_width * image_downscale / native_width))``. A ``downscale``
 argument overrides this with a fixed factor applied to the frames as given.
+
+Pose for other threads (navigation, the skill): :meth:`Mapper.base_pose` is the last tracked base pose,
+corrected by the backend's latest optimization of the newest keyframe, composed with the wheel motion
+since that frame; it is O(1) under a small lock. :meth:`Mapper.gaussians` copies the Gaussians under the
+trainer's lock.
 """
 
 from __future__ import annotations
 
+import threading
+import time
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from hardware.config import RobotConfig
+from hardware.diff_drive import planar_pose
 from hardware.interfaces import CameraFrame, Odometry, RigFrames
 from mapping.backend.backend import Backend
+from mapping.language.encoders import Encoder, load_encoder
+from mapping.language.persistence import save_language
+from mapping.language.trainer import LanguageTrainer
 from mapping.map_io import save_map
+from mapping.splat.model import GaussianSnapshot
 from mapping.splat.trainer import Trainer, TrainerConfig, downscale_frame
-from mapping.tracking import Tracker, TrackResult
+from mapping.tracking import KeyframeSelector, Tracker, TrackResult, estimate_overlap
 
 
 @dataclass(frozen=True)
 class MapperEvent:
     """A tracked capture. ``backend_keyframe`` is None unless the tracker made it a keyframe;
-    ``trainer_keyframes`` maps each camera added to the trainer to its trainer keyframe id."""
+    ``trainer_keyframes`` maps each camera added to the trainer to its trainer keyframe id (empty for
+    a keyframe that is only a tracking reference, see ``Mapper._is_training_view``)."""
 
     track: TrackResult
     backend_keyframe: int | None
@@ -41,7 +55,8 @@ class MapperEvent:
 @dataclass
 class MapperStats:
     """Counts so far: captures given, tracker-accepted captures, backend keyframes, trainer keyframes,
-    Gaussians, training steps, loop closures, and the tracker's lost / rejected reasons."""
+    Gaussians, training steps, loop closures, bundle adjustments, the tracker's lost / rejected reasons,
+    seconds spent in tracking, and the PSNR (dB) of the last training step (None before one)."""
 
     frames: int = 0
     tracked: int = 0
@@ -50,8 +65,11 @@ class MapperStats:
     gaussians: int = 0
     training_steps: int = 0
     loop_closures: int = 0
+    bundle_adjustments: int = 0
     lost: dict[str, int] = field(default_factory=dict)
     rejected: dict[str, int] = field(default_factory=dict)
+    tracking_s: float = 0.0
+    last_step_psnr: float | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -62,6 +80,9 @@ class Mapper:
 
     cameras: rig cameras whose keyframe images train the splat (default: every robot.yaml camera).
     downscale: fixed training downscale of the given frames (default: see the module docstring).
+    bundle_adjustment: run the backend's periodic and final global BA (False: the --no-ba baseline).
+    language: train the language field with the splat (:mod:`mapping.language.trainer`; its crop
+    pyramids come from each keyframe's frame as given), with ``encoder`` (default: robot.yaml's).
     """
 
     def __init__(
@@ -71,6 +92,9 @@ class Mapper:
         *,
         cameras: list[str] | None = None,
         downscale: int | None = None,
+        bundle_adjustment: bool = True,
+        language: bool = True,
+        encoder: Encoder | None = None,
     ) -> None:
         names = list(cfg.camera_names) if cameras is None else list(cameras)
         unknown = [n for n in names if n not in cfg.camera_names]
@@ -82,28 +106,58 @@ class Mapper:
         self.cameras = names
         self.downscale = downscale
         self.tracker = Tracker(cfg)
-        self.backend = Backend(cfg)
+        self.backend = Backend(cfg, bundle_adjustment=bundle_adjustment)
         # The mapper downscales per camera itself (cameras differ in native size), so the trainer doesn't.
         self.trainer = Trainer(TrainerConfig.from_mapping(cfg.mapping, image_downscale=1), workdir)
         self._trainer_ids: dict[int, dict[str, int]] = {}  # backend keyframe -> camera -> trainer id
         self._latest: dict[int, dict[str, np.ndarray]] = {}  # the backend's last camera poses
         self._frames = 0
+        self._tracking_s = 0.0
+        self._stamps: dict[int, float] = {}  # backend keyframe -> capture stamp
+        self._training_policy = KeyframeSelector(cfg.mapping.keyframe)
+        # T_world_cam (4, 4), depth (H, W) and K (3, 3) of the tracking camera at the last training view
+        self._last_training_view: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        # base_pose() state, guarded by _pose_lock: last tracked T_world_base and its wheel pose, the
+        # latest wheel pose, and the correction (optimized @ inv(tracked)) of the newest keyframe.
+        self._pose_lock = threading.Lock()
+        self._last_base: np.ndarray | None = None
+        self._last_base_odom: np.ndarray | None = None
+        self._odom: np.ndarray | None = None
+        self._correction = np.eye(4)
         self.backend.on_poses_updated(self._on_poses_updated)
+        self.language: LanguageTrainer | None = None
+        if language:
+            enc = encoder if encoder is not None else load_encoder(cfg.language)
+            self.language = LanguageTrainer(cfg.language, enc, Path(workdir) / "language")
+            self.language.attach(self.trainer)
+        self.backend.graph.on_poses_updated(self._on_base_poses)
 
     def add_odometry(self, odo: Odometry) -> bool:
         """Pass a wheel reading to the tracker; False when it rejects it (counted in stats)."""
-        return self.tracker.add_odometry(odo)
+        if not self.tracker.add_odometry(odo):
+            return False
+        with self._pose_lock:
+            self._odom = planar_pose(odo.x, odo.y, odo.yaw)
+        return True
 
     def add_frames(self, rig: RigFrames) -> MapperEvent | None:
         """Track one capture; on a keyframe feed the backend and the trainer. None when rejected."""
         self._frames += 1
         T_odom_base = self.tracker.wheel_pose_at(rig.stamp)  # before track() prunes the buffer
+        t0 = time.perf_counter()
         result = self.tracker.track(rig)
+        self._tracking_s += time.perf_counter() - t0
         if result is None:
             return None
+        with self._pose_lock:
+            self._last_base, self._last_base_odom = result.T_world_base, T_odom_base
         if not result.keyframe.is_keyframe:
             return MapperEvent(result, None, {})
+        self._stamps[self.backend.num_keyframes] = rig.stamp
         kf = self.backend.add_keyframe(result, rig, T_odom_base)
+        if not self._is_training_view(result, rig):
+            self._trainer_ids[kf] = {}
+            return MapperEvent(result, kf, {})
         # The backend has already notified this keyframe's optimized poses (before the trainer had it).
         optimized = self._latest.get(kf, {})
         ids: dict[str, int] = {}
@@ -114,8 +168,27 @@ class Mapper:
             rgb, depth, K = self._training_images(frame)
             T_world_cam = optimized.get(name, result.T_world_cam[name])
             ids[name] = self.trainer.add_keyframe(rgb, depth, K, T_world_cam)
+            if self.language is not None:
+                self.language.add_keyframe(ids[name], frame.rgb)
         self._trainer_ids[kf] = ids
         return MapperEvent(result, kf, ids)
+
+    def _is_training_view(self, result: TrackResult, rig: RigFrames) -> bool:
+        """Whether a tracker keyframe also trains the splat: the robot.yaml keyframe policy applied
+        against the last training keyframe. The tracker makes extra keyframes as tracking references
+        (retries, PnP, new segments: most frames of a fast turn); training on each would add views
+        faster than the trainer can seed them without adding information."""
+        cam = self.tracker.camera
+        T = result.T_world_cam[cam]
+        depth = np.where(np.isfinite(rig.frames[cam].depth), rig.frames[cam].depth, 0.0)
+        last = self._last_training_view
+        if last is not None:
+            T_last_cur = np.linalg.inv(last[0]) @ T
+            overlap = estimate_overlap(last[1], last[2], np.linalg.inv(T_last_cur))
+            if not self._training_policy.decide(T_last_cur, overlap).is_keyframe:
+                return False
+        self._last_training_view = (T, depth, np.asarray(rig.frames[cam].K, float))
+        return True
 
     def _training_images(self, frame: CameraFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(rgb (h, w, 3) uint8, depth (h, w) float32 m with 0 for invalid, K (3, 3)) at training size."""
@@ -125,6 +198,41 @@ class Mapper:
             factor = max(1, round(frame.rgb.shape[1] * self.cfg.mapping.image_downscale / native))
         depth = np.where(np.isfinite(frame.depth), frame.depth, 0.0).astype(np.float32)
         return downscale_frame(frame.rgb, depth, np.asarray(frame.K, float), factor)
+
+    def _on_base_poses(self, poses: dict[int, np.ndarray]) -> None:
+        """Pose-graph listener: the newest keyframe's correction from tracked to optimized pose."""
+        if poses:
+            k = max(poses)
+            correction = poses[k] @ np.linalg.inv(self.backend.tracked_pose(k))
+            with self._pose_lock:
+                self._correction = correction
+
+    def base_pose(self) -> np.ndarray | None:
+        """Latest T_map_base (4, 4): the last tracked pose, corrected by the backend, composed with the
+        wheel-odometry motion since that frame. None before the first tracked frame. Thread-safe."""
+        with self._pose_lock:
+            if self._last_base is None:
+                return None
+            T = self._correction @ self._last_base
+            if self._odom is not None and self._last_base_odom is not None:
+                T = T @ np.linalg.inv(self._last_base_odom) @ self._odom
+            return T
+
+    def gaussians(self) -> GaussianSnapshot:
+        """A detached copy of the map's Gaussians, taken under the trainer's lock."""
+        with self.trainer.lock:
+            return self.trainer.model.snapshot()
+
+    def finish(self) -> None:
+        """End of the frame stream: a last global BA over every keyframe (unless disabled or no keyframe
+        came after the last one), so the final keyframes get the same refinement as the earlier ones."""
+        b = self.backend
+        if b.bundle_adjustment and b.num_keyframes >= 2 and b.num_keyframes % b.ba_every != 0:
+            b.run_bundle_adjustment()
+
+    def keyframe_stamps(self) -> dict[int, float]:
+        """Capture stamp (s) per backend keyframe id."""
+        return dict(self._stamps)
 
     def _on_poses_updated(self, poses: dict[int, dict[str, np.ndarray]]) -> None:
         """Backend listener: T_world_cam (4, 4) per keyframe and camera -> the trainer's keyframes."""
@@ -160,10 +268,15 @@ class Mapper:
             gaussians=len(self.trainer.model),
             training_steps=self.trainer.step_count,
             loop_closures=len(self.backend.loop_closures),
+            bundle_adjustments=len(self.backend.ba_results),
             lost=dict(t.lost),
             rejected=dict(t.rejected),
+            tracking_s=self._tracking_s,
+            last_step_psnr=None if self.trainer.last_result is None else self.trainer.last_result.psnr,
         )
 
     def save(self, path: Path | str) -> Path:
-        """Save the splat map to folder ``path`` (:func:`mapping.map_io.save_map`; safe while training)."""
-        return save_map(self.trainer, path)
+        """Save the splat map and the language field to folder ``path`` (:func:`mapping.map_io.save_map`;
+        safe while training)."""
+        extra = [] if self.language is None else [partial(save_language, self.language)]
+        return save_map(self.trainer, path, extra_writers=extra)

@@ -1,0 +1,201 @@
+"""Training of the language field jointly with the splat (LEGS).
+
+Per step (:meth:`LanguageTrainer.step`, registered as a co-trainer of the splat
+:class:`~mapping.splat.trainer.Trainer` and called from its background loop under its lock):
+1. draw a splat keyframe whose crop pyramid is embedded (:class:`~mapping.language.pyramid.PyramidWorker`
+   embeds keyframes on its own thread as they arrive);
+2. evaluate the hash features (96-D) at the means of the Gaussians in that view and rasterize them as a
+   96-channel feature image through :func:`mapping.splat.rasterize.rasterize`, geometry detached (the
+   language loss never moves the splat);
+3. on a random ``pixel_fraction`` of the covered pixels (alpha > ``min_alpha``), alpha-normalise the
+   features (a convex combination of per-Gaussian features, like those a query evaluates), append the
+   metric scale s = crop_fraction * H / fy * depth (the physical size of the crop at that pixel, LERF),
+   and run the MLP;
+4. Huber loss (delta 1.25) against the crop-pyramid target at one random crop scale per image
+   (uniform in robot.yaml ``language.crop_pyramid``), SparseAdam on the hash tables, Adam on the MLP.
+
+The field box is fixed at the first step: a cube of ``half_extent_m`` around the median Gaussian.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from mapping.language.encoders.base import Encoder
+from mapping.language.field import FieldConfig, LanguageField
+from mapping.language.pyramid import PyramidWorker
+from mapping.splat.rasterize import rasterize
+
+
+@dataclass
+class LanguageTrainerConfig:
+    """Optimisation settings of the field (robot-independent; the robot's are in robot.yaml ``language``)."""
+
+    field: FieldConfig = field(default_factory=FieldConfig)
+    every: int = 1  # one language step after every this many splat steps
+    lr_tables: float = 5e-2  # LERF: 1e-2 over ~30k GPU steps; CPU runs get ~100x fewer
+    lr_mlp: float = 5e-3
+    huber_delta: float = 1.25  # LERF / LEGS
+    min_alpha: float = 0.5  # pixels the splat covers less than this are not supervised
+    half_extent_m: float = 8.0  # field box: this far around the map's median Gaussian, each axis
+
+    def __post_init__(self) -> None:
+        if self.every < 1:
+            raise ValueError(f"LanguageTrainerConfig.every must be >= 1, got {self.every}")
+        if not 0.0 <= self.min_alpha < 1.0:
+            raise ValueError(f"LanguageTrainerConfig.min_alpha must be in [0, 1), got {self.min_alpha}")
+        if self.half_extent_m <= 0:
+            raise ValueError(
+                f"LanguageTrainerConfig.half_extent_m must be positive, got {self.half_extent_m}"
+            )
+
+
+@dataclass(frozen=True)
+class LanguageStepResult:
+    """One language step: splat keyframe used, Huber loss, mean cosine(prediction, target), pixels."""
+
+    step: int
+    keyframe: int
+    loss: float
+    cosine: float
+    pixels: int
+
+
+def in_view(
+    means: torch.Tensor, scales: torch.Tensor, viewmat: torch.Tensor, K: torch.Tensor, width: int, height: int
+) -> torch.Tensor:
+    """Indices (M,) of Gaussians whose 3-sigma footprint may touch the image (in front of the camera).
+
+    means (N, 3) world, scales (N, 3) std-devs, viewmat (4, 4) world-to-camera (OpenCV), K (3, 3).
+    """
+    cam = means @ viewmat[:3, :3].T + viewmat[:3, 3]
+    z = cam[:, 2]
+    zs = z.clamp(min=1e-3)
+    u = K[0, 0] * cam[:, 0] / zs + K[0, 2]
+    v = K[1, 1] * cam[:, 1] / zs + K[1, 2]
+    r = 3.0 * scales.max(dim=1).values * K[0, 0] / zs
+    keep = (z > 0.05) & (u + r >= 0) & (u - r <= width) & (v + r >= 0) & (v - r <= height)
+    return torch.nonzero(keep).squeeze(1)
+
+
+def field_box(means: torch.Tensor, half_extent_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) (3,) cube of ``half_extent_m`` around the median of means (N, 3)."""
+    c = means.median(dim=0).values.double().numpy()
+    return c - half_extent_m, c + half_extent_m
+
+
+class LanguageTrainer:
+    """The language field, its optimisers and the crop-pyramid worker of one mapping session.
+
+    lang: robot.yaml ``language`` section (validated); encoder: the :class:`Encoder` whose crop
+    embeddings supervise the field; workdir: crop-pyramid cache (``<workdir>/crops``).
+    """
+
+    def __init__(
+        self,
+        lang,
+        encoder: Encoder,
+        workdir: Path | str,
+        config: LanguageTrainerConfig | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.lang = lang
+        self.encoder = encoder
+        self.config = config or LanguageTrainerConfig()
+        self.workdir = Path(workdir)
+        self.pyramid = PyramidWorker(encoder, self.workdir / "crops", lang.crop_pyramid)
+        self.field: LanguageField | None = None
+        self._optimizers: tuple[torch.optim.Optimizer, torch.optim.Optimizer] | None = None
+        self._rng = np.random.default_rng(seed)
+        self.step_count = 0
+        self.last_result: LanguageStepResult | None = None
+        self.lock = threading.Lock()  # guards the field against a concurrent reader (save, query cache)
+
+    def add_keyframe(self, kf_id: int, rgb: np.ndarray) -> None:
+        """Queue splat keyframe ``kf_id``'s image rgb (H, W, 3) uint8 (any size with the keyframe's
+        field of view, e.g. the native frame) for crop-pyramid embedding; returns at once."""
+        self.pyramid.submit(kf_id, rgb)
+
+    def set_field(self, field_: LanguageField) -> None:
+        """Use ``field_`` (e.g. loaded from a saved map) and fresh optimisers."""
+        if field_.dim != self.encoder.dim:
+            raise ValueError(
+                f"field dim {field_.dim} != encoder {self.encoder.name!r} dim {self.encoder.dim}"
+            )
+        with self.lock:
+            self.field = field_
+            self._optimizers = (
+                torch.optim.SparseAdam(field_.sparse_parameters(), lr=self.config.lr_tables),
+                torch.optim.Adam(field_.dense_parameters(), lr=self.config.lr_mlp),
+            )
+
+    def attach(self, splat) -> None:
+        """Register :meth:`step` as a co-trainer of the splat Trainer ``splat``."""
+        splat.add_co_trainer(self.step, every=self.config.every)
+
+    def step(self, splat) -> LanguageStepResult | None:
+        """One language step on the splat Trainer ``splat`` (call with ``splat.lock`` held).
+
+        None when no keyframe has its crop pyramid yet or the map is empty.
+        """
+        ready = [i for i in self.pyramid.ready_ids() if i in splat.store.keyframes]
+        if not ready or len(splat.model) == 0:
+            return None
+        kf = splat.store.keyframes[ready[int(self._rng.integers(len(ready)))]]
+        pyr = self.pyramid.get(kf.id)
+        m, c = splat.model, self.config
+        with torch.no_grad():
+            means, quats = m.means.detach(), m.quats.detach()
+            scales, opac = m.scales.detach(), m.opacities.detach()
+            if self.field is None:
+                lo, hi = field_box(means, c.half_extent_m)
+                self.set_field(LanguageField(self.encoder.dim, lo, hi, c.field))
+            viewmat = torch.linalg.inv(torch.as_tensor(kf.T_world_cam, dtype=torch.float32))
+            K = torch.as_tensor(kf.K, dtype=torch.float32)
+            sub = in_view(means, scales, viewmat, K, kf.width, kf.height)
+        if sub.numel() == 0:
+            return None
+        with self.lock:
+            feats = self.field.encode(means[sub])
+            out = rasterize(
+                means[sub], quats[sub], scales[sub], opac[sub], feats, viewmat, K, kf.width, kf.height,
+                max_per_tile=splat.config.max_per_tile,
+            )  # fmt: skip
+            valid = torch.nonzero(((out.alpha > c.min_alpha) & (out.depth > 0)).reshape(-1)).squeeze(1)
+            n_pix = min(valid.numel(), max(1, int(round(self.lang.pixel_fraction * kf.width * kf.height))))
+            if n_pix == 0:
+                return None
+            pick = valid[torch.from_numpy(self._rng.choice(valid.numel(), n_pix, replace=False))]
+            v, u = pick // kf.width, pick % kf.width
+            cp = self.lang.crop_pyramid
+            frac = float(self._rng.uniform(cp.min_scale, cp.max_scale))
+            # Target pixel coordinates in the (possibly larger) pyramid image of the same view.
+            uv = torch.stack(
+                [(u + 0.5) * (pyr.width / kf.width) - 0.5, (v + 0.5) * (pyr.height / kf.height) - 0.5], dim=1
+            )
+            target = pyr.targets(uv, frac)
+            world_scale = frac * kf.height / float(kf.K[1, 1]) * out.depth[v, u].detach()
+            alpha = out.alpha[v, u].detach()
+            pred = self.field.decode(out.features[v, u] / alpha[:, None], world_scale)
+            loss = F.huber_loss(pred, target, delta=c.huber_delta, reduction="none").sum(-1).mean()
+            for opt in self._optimizers:
+                opt.zero_grad(set_to_none=True)
+            loss.backward()
+            for opt in self._optimizers:
+                opt.step()
+            self.step_count += 1
+            with torch.no_grad():
+                cos = F.cosine_similarity(pred, target, dim=-1).mean().item()
+        result = LanguageStepResult(self.step_count, kf.id, loss.item(), cos, n_pix)
+        self.last_result = result
+        return result
+
+    def stop(self) -> None:
+        """Stop the crop-pyramid worker (re-raises an error that ended it)."""
+        self.pyramid.stop()
