@@ -19,7 +19,8 @@ test: lint
 
 demo: setup
 	rm -rf demo_out  # regenerated each run
-	$(BIN)/legs sim demo --scene kitchen --out demo_out
+	$(BIN)/legs mission "get a stain remover spray" --scene kitchen --out demo_out \
+	  || echo "make demo: the mission did not succeed; demo_out/report.md says why"
 
 bench: setup
 	$(BIN)/python -m pytest -m slow -s tests benchmarks

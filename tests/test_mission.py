@@ -1,0 +1,87 @@
+"""`legs mission` end to end in the simulated kitchen: the report folder, NOT_FOUND for an absent
+object, and a drive fault injected mid-mission (HARDWARE_FAULT with the robot stopped)."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from nav.occupancy import OccupancyGrid
+from skills.cli import UsageError
+from skills.find_object import Progress
+from skills.mission_cmd import execute_mission, format_progress
+
+
+def test_unknown_command_is_bad_input_before_the_robot_starts(robot_cfg, tmp_path):
+    with pytest.raises(UsageError, match="get a stain remover spray"):
+        execute_mission(robot_cfg, "sing a song", out=tmp_path / "m")
+    assert not (tmp_path / "m").exists()
+
+
+def test_progress_line_shows_phase_map_and_eta():
+    p = Progress("navigate", "following the path", 120, 40, 35000, 21.5, 0.8, (1.0, 2.0, 0.0), 3.2, 9.0)
+    line = format_progress(p, 65.0)
+    for part in (
+        "navigate",
+        "frames 120",
+        "kf 40",
+        "gaussians 35000",
+        "PSNR 21.5 dB",
+        "3.2 m to go",
+        "ETA 9s",
+    ):
+        assert part in line
+
+
+def test_absent_object_is_not_found_and_the_report_is_complete(tmp_path):
+    out = tmp_path / "mission"
+    cmd = [sys.executable, "-m", "skills", "mission", "find the volleyball", "--scene", "kitchen"]
+    cmd += ["--out", str(out), "--timeout", "150", "--attempts", "1", "--json"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=400)
+    assert proc.returncode == 1, proc.stderr[-3000:]
+    summary = json.loads(proc.stdout)
+    assert summary["error_code"] == "NOT_FOUND" and summary["success"] is False
+    assert summary["query"] == "volleyball" and summary["object_point"] is None
+    assert summary["distance_to_object_m"] is None  # the kitchen has no volleyball to measure against
+    assert "scan" in summary["phases"] and summary["elapsed_s"] > 0
+    assert "scan" in proc.stderr and "gaussians" in proc.stderr  # progress was shown
+    for name in ("report.md", "result.json", "occupancy.png", "final_view.png", "map.yaml", "map.pgm"):
+        assert (out / name).is_file(), name
+    assert json.loads((out / "result.json").read_text()) == summary
+    grid = OccupancyGrid.load_nav2(out / "map.yaml")
+    assert (grid.data == 100).sum() > 100 and (grid.data == 0).sum() > 1000  # the scan mapped the room
+    assert (out / "map" / "gaussians.ply").is_file()
+
+
+def test_drive_fault_mid_mission_returns_hardware_fault_with_the_robot_stopped(robot_cfg, tmp_path):
+    seen: dict[str, object] = {}
+
+    def inject(robot) -> None:  # evaluation side: the skill only sees the fault through its drivers
+        time.sleep(12.0)
+        robot.inject_fault("left_drive", "drive_fault")
+        time.sleep(1.5)
+        a = robot.true_pose()
+        time.sleep(1.0)
+        seen["poses"] = (a, robot.true_pose())
+
+    summary = execute_mission(
+        robot_cfg,
+        "get a stain remover spray",
+        out=tmp_path / "m",
+        timeout_s=120,
+        attempts=1,
+        during=inject,
+        robot_options={"scene": "kitchen"},
+    )
+    assert summary["error_code"] == "HARDWARE_FAULT", summary["message"]
+    assert "drive" in summary["message"].lower()
+    (x0, y0, yaw0), (x1, y1, yaw1) = seen["poses"]
+    assert math.hypot(x1 - x0, y1 - y0) < 0.01 and abs(yaw1 - yaw0) < math.radians(1.0)
+    assert (tmp_path / "m" / "report.md").is_file() and (tmp_path / "m" / "map").is_dir()
+    assert np.isfinite(summary["elapsed_s"])
