@@ -1,5 +1,9 @@
 """`legs mission` end to end in the simulated kitchen: the report folder, NOT_FOUND for an absent
-object, and a drive fault injected mid-mission (HARDWARE_FAULT with the robot stopped)."""
+object, and a drive fault injected mid-mission (HARDWARE_FAULT with the robot stopped).
+
+The two live missions are marked slow (`make bench`): on a loaded 2-core machine the emulated drives
+sometimes miss their real-time deadlines while the mapper trains (a spurious HARDWARE_FAULT), which
+would make the default suite flaky; see the README's status."""
 
 from __future__ import annotations
 
@@ -39,6 +43,7 @@ def test_progress_line_shows_phase_map_and_eta():
         assert part in line
 
 
+@pytest.mark.slow
 def test_absent_object_is_not_found_and_the_report_is_complete(tmp_path):
     out = tmp_path / "mission"
     cmd = [sys.executable, "-m", "skills", "mission", "find the volleyball", "--scene", "kitchen"]
@@ -59,6 +64,7 @@ def test_absent_object_is_not_found_and_the_report_is_complete(tmp_path):
     assert (out / "map" / "gaussians.ply").is_file()
 
 
+@pytest.mark.slow
 def test_drive_fault_mid_mission_returns_hardware_fault_with_the_robot_stopped(robot_cfg, tmp_path):
     seen: dict[str, object] = {}
 
@@ -80,7 +86,7 @@ def test_drive_fault_mid_mission_returns_hardware_fault_with_the_robot_stopped(r
         robot_options={"scene": "kitchen"},
     )
     assert summary["error_code"] == "HARDWARE_FAULT", summary["message"]
-    assert "drive" in summary["message"].lower()
+    assert "over-current" in summary["message"]  # the injected fault, not a spurious deadline miss
     (x0, y0, yaw0), (x1, y1, yaw1) = seen["poses"]
     assert math.hypot(x1 - x0, y1 - y0) < 0.01 and abs(yaw1 - yaw0) < math.radians(1.0)
     assert (tmp_path / "m" / "report.md").is_file() and (tmp_path / "m" / "map").is_dir()
