@@ -9,6 +9,7 @@ from the provider's ground truth when it has one and are never seen by the skill
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 import threading
 import time
@@ -175,6 +176,7 @@ def execute_mission(
             world.save(out / "map")
             world.close()
             write_report(record, out)
+            shutil.rmtree(out / "work", ignore_errors=True)  # scratch images and pyramids; map/ keeps the map
     return summary
 
 

@@ -62,6 +62,7 @@ def test_absent_object_is_not_found_and_the_report_is_complete(tmp_path):
     grid = OccupancyGrid.load_nav2(out / "map.yaml")
     assert (grid.data == 100).sum() > 100 and (grid.data == 0).sum() > 1000  # the scan mapped the room
     assert (out / "map" / "gaussians.ply").is_file()
+    assert not (out / "work").exists()  # the scratch folder is removed once the map is saved
 
 
 @pytest.mark.slow
