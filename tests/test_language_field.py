@@ -95,3 +95,19 @@ def test_field_output_is_normalised_and_checked():
         a = fld.encode(big)
     b = fld.encode_unit(fld.normalize_points(big[-10:]))
     assert torch.allclose(a[-10:], b.detach(), atol=1e-6)
+
+
+def test_decode_at_several_scales_equals_decode_per_scale():
+    fld = LanguageField(5, np.array([-1.0, -1, 0]), np.array([1.0, 1, 2]), small_config())
+    with torch.no_grad():
+        for p in fld.mlp.parameters():
+            p.normal_(0, 0.5)  # the scale input must matter
+        feats = fld.encode(torch.rand(40, 3) * 2 - 1)
+        scales = torch.tensor([0.0, 0.4, 1.5])
+        multi = fld.decode_scales(feats, scales)
+        per = torch.stack([fld.decode(feats, float(s)) for s in scales])
+    assert multi.shape == (3, 40, 5)
+    torch.testing.assert_close(multi, per, atol=1e-5, rtol=1e-5)
+    assert (multi[0] - multi[2]).abs().max() > 1e-3
+    with pytest.raises(ValueError, match="scales"):
+        fld.decode_scales(feats, torch.tensor(0.3))

@@ -48,6 +48,9 @@ class RegionField(torch.nn.Module):
             e[inside, NAMES.index("grey")] = 1.0 - strength
         return torch.nn.functional.normalize(e, dim=1)
 
+    def decode_scales(self, feats: torch.Tensor, scales: torch.Tensor) -> torch.Tensor:
+        return torch.stack([self.decode(feats, float(s)) for s in scales])
+
 
 def snapshot(means: np.ndarray) -> GaussianSnapshot:
     n = len(means)

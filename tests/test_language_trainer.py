@@ -14,8 +14,9 @@ from hardware.config import load_robot_config
 from mapping.language.field import FieldConfig, HashGridConfig
 from mapping.language.persistence import has_field, load_field, load_language_trainer, save_language
 from mapping.language.query import LanguageMap
-from mapping.language.trainer import LanguageTrainer, LanguageTrainerConfig
+from mapping.language.trainer import LanguageTrainer, LanguageTrainerConfig, sample_pixels
 from mapping.map_io import save_map
+from mapping.splat.rasterize import rasterize
 from mapping.splat.trainer import Trainer, TrainerConfig
 
 CENTRES = {"red": (0.8, 0.8, 0.15), "green": (2.2, 0.8, 0.15), "blue": (1.5, 2.2, 0.15)}
@@ -85,11 +86,40 @@ def trained(tmp_path_factory):
         lt.add_keyframe(kf_id, rgb)
     lt.pyramid.wait()
     results = []
-    for _ in range(45):
+    for _ in range(60):
         with splat.lock:
             results.append(lt.step(splat))
     yield splat, lt, enc, lang, results
     lt.stop()
+
+
+def test_sampled_pixels_render_the_same_from_their_contributors_only(tmp_path):
+    # Four stacked opaque layers: the front ones composite the drawn pixels, the rest are hidden.
+    rng = np.random.default_rng(1)
+    g = np.arange(0.0, 3.0, 0.05)
+    layers = [np.array([(x, y, z) for x in g for y in g]) for z in (0.0, 0.02, 0.04, 0.06)]
+    means = torch.from_numpy(np.vstack(layers)).float()
+    n = len(means)
+    quats = torch.tensor([[1.0, 0, 0, 0]]).repeat(n, 1)
+    scales = torch.full((n, 3), 0.04)
+    opac = torch.full((n,), 0.95)
+    K = torch.tensor([[F, 0, (W - 1) / 2], [0, F, (H - 1) / 2], [0, 0, 1]])
+    viewmat = torch.linalg.inv(torch.from_numpy(look_at(np.array([1.5, 0.2, 1.2]), np.array([1.5, 1.5, 0]))))
+    viewmat = viewmat.float()
+    v, u, depth, used = sample_pixels(
+        means, quats, scales, opac, viewmat, K, W, H, 500, 0.5, np.random.default_rng(0), 128
+    )  # fmt: skip
+    assert v.numel() == 500 and len(set((v * W + u).tolist())) == 500
+    assert 0 < used.numel() < n // 4
+    feats = torch.from_numpy(rng.normal(size=(n, 5))).float()
+    only = torch.zeros_like(feats)
+    only[used] = feats[used]
+    full = rasterize(means, quats, scales, opac, feats, viewmat, K, W, H, max_per_tile=128)
+    part = rasterize(means, quats, scales, opac, only, viewmat, K, W, H, max_per_tile=128)
+    assert full.meta.overflow_pairs > 0  # tiles capped: the hidden layers are dropped there
+    assert full.alpha[v, u].min() > 0.5
+    torch.testing.assert_close(part.features[v, u], full.features[v, u], atol=1e-4, rtol=1e-4)
+    torch.testing.assert_close(depth, full.depth[v, u], atol=1e-4, rtol=1e-4)
 
 
 def test_training_reduces_the_loss(trained):

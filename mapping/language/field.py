@@ -215,6 +215,20 @@ class LanguageField(nn.Module):
             raise ValueError(f"scales must be a float or shape ({features.shape[0]},), got {tuple(s.shape)}")
         return F.normalize(self.mlp(torch.cat([features, s[:, None]], dim=-1)), dim=-1)
 
+    def decode_scales(self, features: torch.Tensor, scales: torch.Tensor) -> torch.Tensor:
+        """features (N, feature_dim) at each of scales (S,) metres -> (S, N, dim) L2-normalised.
+
+        Same as :meth:`decode` per scale; the first layer's feature part is computed once for all S
+        (the scale enters it as one more input, so it only shifts the pre-activation).
+        """
+        s = torch.as_tensor(scales, dtype=features.dtype, device=features.device)
+        if s.dim() != 1:
+            raise ValueError(f"scales must be shape (S,), got {tuple(s.shape)}")
+        first = self.mlp[0]
+        pre = F.linear(features, first.weight[:, :-1], first.bias)  # (N, hidden)
+        pre = pre[None] + s[:, None, None] * first.weight[:, -1]  # (S, N, hidden): one batch for all S
+        return F.normalize(self.mlp[1:](pre), dim=-1)
+
     def forward(self, x: torch.Tensor, scales: torch.Tensor | float) -> torch.Tensor:
         return self.decode(self.encode(x), scales)
 

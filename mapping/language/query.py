@@ -25,6 +25,7 @@ from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse
 import torch
 from scipy.spatial import cKDTree
 
@@ -34,7 +35,7 @@ from mapping.language.relevancy import relevancy_from_dots
 from mapping.language.trainer import in_view
 from mapping.splat.rasterize import rasterize
 
-_CHUNK = 32768  # Gaussians per chunk while building the cache
+_CHUNK = 8192  # Gaussians per chunk while building the cache (x S scales x D floats)
 
 
 @dataclass(frozen=True)
@@ -139,7 +140,7 @@ class LanguageMap:
         return self.means.shape[0]
 
     # Cache -----------------------------------------------------------------------------------------
-    @torch.no_grad()
+    @torch.inference_mode()
     def refresh(self, snapshot, field_: LanguageField) -> None:
         """Rebuild the per-Gaussian cache from a new snapshot and field (copied: training may go on)."""
         fld = copy.deepcopy(field_).eval()
@@ -148,33 +149,39 @@ class LanguageMap:
         if n == 0:
             raise ValueError("the snapshot has no Gaussians")
         s_count = len(self.cached_scales)
+        scales = torch.as_tensor(self.cached_scales, dtype=torch.float32)
         energy = 1.0  # share of the cached embeddings' energy the basis keeps (1: exact)
         if d <= c.rank:
             basis = torch.eye(d)
         else:  # principal directions of the cached embeddings, from a sample of Gaussians
             sample = means[torch.from_numpy(np.random.default_rng(0).choice(n, min(n, 8192), replace=False))]
-            feats = fld.encode(sample)
-            rows = torch.cat([fld.decode(feats, float(s)) for s in self.cached_scales])
+            rows = fld.decode_scales(fld.encode(sample), scales).reshape(-1, d)
             vals, vecs = torch.linalg.eigh(rows.T @ rows)
             basis = vecs[:, -c.rank :].T.contiguous()  # (rank, D)
             energy = float(vals[-c.rank :].sum() / vals.sum())
         coeffs = torch.empty(s_count, n, basis.shape[0])
         neg_max = torch.empty(s_count, n)
+        proj = torch.cat([basis, self.negatives]).T.contiguous()  # (D, rank + K): one product for both
         for lo in range(0, n, _CHUNK):
-            feats = fld.encode(means[lo : lo + _CHUNK])
-            for si, s in enumerate(self.cached_scales):
-                e = fld.decode(feats, float(s))
-                coeffs[si, lo : lo + _CHUNK] = e @ basis.T
-                neg_max[si, lo : lo + _CHUNK] = (e @ self.negatives.T).max(dim=1).values
+            e = fld.decode_scales(fld.encode(means[lo : lo + _CHUNK]), scales)  # (S, chunk, D)
+            dots = e @ proj
+            coeffs[:, lo : lo + _CHUNK] = dots[..., : basis.shape[0]]
+            neg_max[:, lo : lo + _CHUNK] = dots[..., basis.shape[0] :].max(dim=-1).values
         k = min(c.neighbours + 1, n)
         tree = cKDTree(means.numpy())
-        _, nbrs = tree.query(means.numpy(), k=k)
+        _, nbrs = tree.query(means.numpy(), k=k, workers=-1)
         self.field, self.tree, self.basis, self.cache_energy = fld, tree, basis, energy
         self.coeffs, self.neg_max = coeffs, neg_max
         self.sub_idx = torch.arange(0, n, c.scale_subsample)
         self.coeffs_sub = coeffs[:, self.sub_idx].contiguous()
         self.neg_max_sub = neg_max[:, self.sub_idx].contiguous()
         self.nbrs = torch.from_numpy(np.asarray(nbrs, np.int64).reshape(n, k))
+        # Neighbour mean as a sparse (N, N) row-stochastic matrix: one CSR product per query, several
+        # times faster than gathering the (N, k + 1) neighbour relevancies.
+        self.smoother = scipy.sparse.csr_matrix(
+            (np.full(n * k, 1.0 / k, np.float32), self.nbrs.numpy().reshape(-1), np.arange(0, n * k + 1, k)),
+            shape=(n, n),
+        )
         self.means = means
         self.scales = torch.as_tensor(np.asarray(snapshot.scales), dtype=torch.float32)
         self.quats = torch.as_tensor(np.asarray(snapshot.quats), dtype=torch.float32)
@@ -204,8 +211,9 @@ class LanguageMap:
         m = min(self.config.scale_candidates, rel_sub.shape[1])
         best = []
         for s in range(rel_sub.shape[0]):
-            nb = self.nbrs[self.sub_idx[torch.topk(rel_sub[s], m).indices]]  # (m, k + 1)
-            rel_nb = relevancy_from_dots(self.coeffs[s][nb] @ qb, self.neg_max[s][nb])
+            nb = self.nbrs[self.sub_idx[torch.topk(rel_sub[s], m).indices]].reshape(-1)  # (m * (k + 1),)
+            dots = self.coeffs[s].index_select(0, nb) @ qb  # index_select: a fast row gather
+            rel_nb = relevancy_from_dots(dots, self.neg_max[s].index_select(0, nb)).reshape(m, -1)
             best.append(rel_nb.mean(dim=1).max())
         si = int(torch.stack(best).argmax())
         return relevancy_from_dots(self.coeffs[si] @ qb, self.neg_max[si]), si
@@ -219,9 +227,9 @@ class LanguageMap:
         idx = torch.as_tensor(np.asarray(idx, np.int64).reshape(len(peaks), k))
         feats = self.field.encode(self.means[idx.reshape(-1)])  # (P * k, F)
         n_s = len(self.query_scales)
-        scales = torch.as_tensor(self.query_scales, dtype=feats.dtype).repeat_interleave(feats.shape[0])
-        e = self.field.decode(feats.repeat(n_s, 1), scales)  # (S * P * k, D), scale-major
-        rel = relevancy_from_dots(e @ q, (e @ self.negatives.T).max(dim=1).values)
+        e = self.field.decode_scales(feats, torch.as_tensor(self.query_scales, dtype=feats.dtype))
+        dots = e @ torch.cat([q[None], self.negatives]).T  # (S, P * k, 1 + K)
+        rel = relevancy_from_dots(dots[..., 0], dots[..., 1:].max(dim=-1).values)
         mean = rel.reshape(n_s, len(peaks), k).mean(dim=2)  # (S, P)
         best = mean.argmax(dim=0)
         return [(float(mean[b, i]), float(self.query_scales[b])) for i, b in enumerate(best.tolist())]
@@ -233,7 +241,7 @@ class LanguageMap:
             raise ValueError(f"top_k must be >= 1, got {top_k}")
         t0 = time.perf_counter()
         rel, _ = self._cached_relevancy(text)
-        smooth = rel[self.nbrs].mean(dim=1)
+        smooth = torch.from_numpy(self.smoother @ rel.numpy())
         order = torch.topk(smooth, min(len(self), 4096)).indices
         pts = self.means[order]
         r2 = self.config.candidate_radius_m**2

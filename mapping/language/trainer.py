@@ -4,13 +4,16 @@ Per step (:meth:`LanguageTrainer.step`, registered as a co-trainer of the splat
 :class:`~mapping.splat.trainer.Trainer` and called from its background loop under its lock):
 1. draw a splat keyframe whose crop pyramid is embedded (:class:`~mapping.language.pyramid.PyramidWorker`
    embeds keyframes on its own thread as they arrive);
-2. evaluate the hash features (96-D) at the means of the Gaussians in that view and rasterize them as a
-   96-channel feature image through :func:`mapping.splat.rasterize.rasterize`, geometry detached (the
-   language loss never moves the splat);
-3. on a random ``pixel_fraction`` of the covered pixels (alpha > ``min_alpha``), alpha-normalise the
-   features (a convex combination of per-Gaussian features, like those a query evaluates), append the
-   metric scale s = crop_fraction * H / fy * depth (the physical size of the crop at that pixel, LERF),
-   and run the MLP;
+2. draw a random ``pixel_fraction`` of the covered pixels (alpha > ``min_alpha``) from a single-channel
+   render of the Gaussians in view, which also tells which Gaussians composite those pixels
+   (:func:`sample_pixels`);
+3. evaluate the hash features (96-D) at the means of those Gaussians only (the others in view get
+   zeros, which do not reach the drawn pixels) and rasterize them as a 96-channel feature image
+   through :func:`mapping.splat.rasterize.rasterize`, geometry detached (the language loss never
+   moves the splat); at the drawn pixels, alpha-normalise the features (a convex combination of
+   per-Gaussian features, like those a query evaluates), append the metric scale
+   s = crop_fraction * H / fy * depth (the physical size of the crop at that pixel, LERF), and run
+   the MLP;
 4. Huber loss (delta 1.25) against the crop-pyramid target at one random crop scale per image
    (uniform in robot.yaml ``language.crop_pyramid``), SparseAdam on the hash tables, Adam on the MLP.
 
@@ -82,6 +85,45 @@ def in_view(
     r = 3.0 * scales.max(dim=1).values * K[0, 0] / zs
     keep = (z > 0.05) & (u + r >= 0) & (u - r <= width) & (v + r >= 0) & (v - r <= height)
     return torch.nonzero(keep).squeeze(1)
+
+
+def sample_pixels(
+    means: torch.Tensor,
+    quats: torch.Tensor,
+    scales: torch.Tensor,
+    opacities: torch.Tensor,
+    viewmat: torch.Tensor,
+    K: torch.Tensor,
+    width: int,
+    height: int,
+    n_pixels: int,
+    min_alpha: float,
+    rng: np.random.Generator,
+    max_per_tile: int,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor] | None:
+    """Up to ``n_pixels`` random covered pixels of a view and the Gaussians that composite them.
+
+    Inputs as :func:`mapping.splat.rasterize.rasterize` (geometry detached). One single-channel render
+    gives coverage and depth; pixels with alpha > ``min_alpha`` and depth > 0 are drawn without
+    replacement. The gradient of the drawn pixels with respect to a per-Gaussian constant is that
+    Gaussian's total blend weight there, non-zero exactly for the Gaussians those pixels composite:
+    the features of the others do not change the drawn pixels, and with many Gaussians in view most
+    of them are hidden or capped out of their tiles.
+    Returns (v (P,), u (P,) int64 pixel rows / columns, depth (P,) expected depth there, used (M,)
+    indices into the inputs), or None when no pixel is covered.
+    """
+    ones = means.new_ones(means.shape[0], 1).requires_grad_()
+    probe = rasterize(
+        means, quats, scales, opacities, ones, viewmat, K, width, height, max_per_tile=max_per_tile
+    )  # fmt: skip
+    valid = torch.nonzero(((probe.alpha > min_alpha) & (probe.depth > 0)).reshape(-1)).squeeze(1)
+    n = min(valid.numel(), n_pixels)
+    if n == 0:
+        return None
+    pick = valid[torch.from_numpy(rng.choice(valid.numel(), n, replace=False))]
+    v, u = pick // width, pick % width
+    (weight,) = torch.autograd.grad(probe.features[v, u, 0].sum(), ones)
+    return v, u, probe.depth[v, u].detach(), torch.nonzero(weight[:, 0] > 0).squeeze(1)
 
 
 def field_box(means: torch.Tensor, half_extent_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -161,18 +203,20 @@ class LanguageTrainer:
             sub = in_view(means, scales, viewmat, K, kf.width, kf.height)
         if sub.numel() == 0:
             return None
+        geom = (means[sub], quats[sub], scales[sub], opac[sub])
+        cap = splat.config.max_per_tile
+        n_want = max(1, int(round(self.lang.pixel_fraction * kf.width * kf.height)))
+        pix = sample_pixels(*geom, viewmat, K, kf.width, kf.height, n_want, c.min_alpha, self._rng, cap)
+        if pix is None:
+            return None
+        v, u, depth, used = pix
+        n_pix = v.numel()
         with self.lock:
-            feats = self.field.encode(means[sub])
-            out = rasterize(
-                means[sub], quats[sub], scales[sub], opac[sub], feats, viewmat, K, kf.width, kf.height,
-                max_per_tile=splat.config.max_per_tile,
-            )  # fmt: skip
-            valid = torch.nonzero(((out.alpha > c.min_alpha) & (out.depth > 0)).reshape(-1)).squeeze(1)
-            n_pix = min(valid.numel(), max(1, int(round(self.lang.pixel_fraction * kf.width * kf.height))))
-            if n_pix == 0:
-                return None
-            pick = valid[torch.from_numpy(self._rng.choice(valid.numel(), n_pix, replace=False))]
-            v, u = pick // kf.width, pick % kf.width
+            # The other Gaussians in view keep zero features: they weigh nothing at the drawn pixels, but
+            # they stay in the render so every tile keeps the same nearest max_per_tile Gaussians.
+            feats = self.field.encode(means[sub[used]])
+            feats = feats.new_zeros(sub.numel(), feats.shape[1]).index_copy(0, used, feats)
+            out = rasterize(*geom, feats, viewmat, K, kf.width, kf.height, max_per_tile=cap)
             cp = self.lang.crop_pyramid
             frac = float(self._rng.uniform(cp.min_scale, cp.max_scale))
             # Target pixel coordinates in the (possibly larger) pyramid image of the same view.
@@ -180,7 +224,7 @@ class LanguageTrainer:
                 [(u + 0.5) * (pyr.width / kf.width) - 0.5, (v + 0.5) * (pyr.height / kf.height) - 0.5], dim=1
             )
             target = pyr.targets(uv, frac)
-            world_scale = frac * kf.height / float(kf.K[1, 1]) * out.depth[v, u].detach()
+            world_scale = frac * kf.height / float(kf.K[1, 1]) * depth
             alpha = out.alpha[v, u].detach()
             pred = self.field.decode(out.features[v, u] / alpha[:, None], world_scale)
             loss = F.huber_loss(pred, target, delta=c.huber_delta, reduction="none").sum(-1).mean()
