@@ -148,6 +148,11 @@ class FindObjectSettings:
     reapproach_m: when the verify re-query moves the object by more than this, plan once more.
     verify_match_m: how close the 3D point under the front view's relevancy peak must be to the
     re-queried object point for the peak to count as seeing it.
+    language_steps_per_scan / train_wait_s / requery_s: after the first scan the robot stands still
+    and lets the language field train (full CPU) until it has taken this many more steps or
+    ``train_wait_s`` passed (after a frontier scan: ``2 * requery_s``), querying every ``requery_s``
+    and moving on as soon as the object is found (an online field answers only after it has trained;
+    on a CPU a scan alone is too short).
     """
 
     scan_omega: float = 0.4
@@ -163,6 +168,9 @@ class FindObjectSettings:
     verify_torso_candidates: int = 9
     reapproach_m: float = 0.3
     verify_match_m: float = 0.4
+    language_steps_per_scan: int = 200
+    train_wait_s: float = 150.0
+    requery_s: float = 15.0
     progress_period_s: float = 1.0
 
 
@@ -419,7 +427,7 @@ class _Run:
     # -- scan / explore / localize ---------------------------------------------------------------
     def _scan_and_explore(self) -> np.ndarray:
         self._scan(self.skill._scan_heights)
-        point = self._localize(final=not self.goal.explore_if_not_found)
+        point = self._train_and_localize(final=not self.goal.explore_if_not_found, wait_s=self.s.train_wait_s)
         if point is not None:
             return point
         for n in range(self.s.max_frontiers):
@@ -433,7 +441,7 @@ class _Run:
             if not self._drive((float(goal_xy[0]), float(goal_xy[1]), yaw), explore=True):
                 continue
             self._scan((None,))
-            point = self._localize(final=False)
+            point = self._train_and_localize(final=False, wait_s=2 * self.s.requery_s)
             if point is not None:
                 return point
         best = "none" if self.best_score is None else f"{self.best_score:.2f}"
@@ -459,6 +467,32 @@ class _Run:
         if code is not ErrorCode.NONE:
             self.check()  # a timeout of the run itself, or a world model fault, says so first
             raise _Stop(code, f"scan: {message}")
+
+    def _train_and_localize(self, *, final: bool, wait_s: float) -> np.ndarray | None:
+        """:meth:`_localize` after letting the language field train for up to ``wait_s`` with the robot
+        standing still (see FindObjectSettings); world models without a language field are queried at
+        once."""
+        start = self.world.stats().language_steps
+        if start is None:
+            return self._localize(final=final)
+        t_end = time.monotonic() + wait_s
+        self.world.set_training_duty(1.0)
+        try:
+            while True:
+                steps = self.world.stats().language_steps or 0
+                done = steps - start >= self.s.language_steps_per_scan or time.monotonic() >= t_end
+                point = self._localize(final=final and done)
+                if point is not None or done:
+                    return point
+                self.enter("localize", f"training the language field ({steps - start} steps since the scan)")
+                t_next = min(t_end, time.monotonic() + self.s.requery_s)
+                while time.monotonic() < t_next:
+                    self.check()
+                    if (self.world.stats().language_steps or 0) - start >= self.s.language_steps_per_scan:
+                        break
+                    time.sleep(0.5)
+        finally:
+            self.world.set_training_duty(None)
 
     def _localize(self, *, final: bool) -> np.ndarray | None:
         """The object point (3,) when found; None (or NOT_FOUND when ``final``) otherwise."""

@@ -75,6 +75,7 @@ class WorldStats:
     psnr: float | None
     training_steps: int = 0
     capture_hz: float | None = None
+    language_steps: int | None = None  # None: this world model has no language field
 
 
 @dataclass(frozen=True)
@@ -303,7 +304,16 @@ class WorldModel:
             psnr=st.last_step_psnr,
             training_steps=st.training_steps,
             capture_hz=rate,
+            language_steps=self.language.step_count,
         )
+
+    def set_training_duty(self, duty: float | None) -> None:
+        """Let training use ``duty`` of the wall time (in (0, 1]), e.g. 1.0 while the robot stands
+        still; None restores the settings' ``train_duty``."""
+        duty = self.settings.train_duty if duty is None else duty
+        if not 0 < duty <= 1:
+            raise ValueError(f"training duty must be in (0, 1], got {duty}")
+        self.mapper.trainer.duty_cycle = duty
 
     def latest_view(self, camera: str) -> View | None:
         """The last capture of ``camera`` with its pose, None before one was tracked."""

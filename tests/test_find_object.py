@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -459,3 +460,63 @@ def test_find_object_in_the_simulated_kitchen(robot_cfg, tmp_path):
     assert lo - 0.25 - 0.1 <= truth["distance_to_object_m"] <= hi + 0.25, truth
     assert truth["facing_error_deg"] <= 20.0, truth
     assert (tmp_path / "map").is_dir()
+
+
+class TrainingWorld(FakeWorldModel):
+    """A world model whose language field trains at 100 steps/s once started and finds the object
+    only after 60 steps; records the training duty the skill asks for."""
+
+    def __init__(self, *a, **kw) -> None:
+        super().__init__(*a, visible=lambda w: w.language_steps() >= 60, **kw)
+        self.t0: float | None = None
+        self.duties: list[float | None] = []
+
+    def language_steps(self) -> int:
+        return 0 if self.t0 is None else int((time.monotonic() - self.t0) * 100)
+
+    def set_training_duty(self, duty: float | None) -> None:
+        self.duties.append(duty)
+        if duty is not None and self.t0 is None:
+            self.t0 = time.monotonic()
+
+    def stats(self):
+        return replace(super().stats(), language_steps=self.language_steps())
+
+
+def test_waits_for_the_language_field_to_train_before_answering(cfg):
+    settings = FindObjectSettings(
+        scan_omega=3.0,
+        torso_timeout_s=3.0,
+        grid_wait_s=2.0,
+        language_steps_per_scan=500,
+        train_wait_s=10.0,
+        requery_s=0.2,
+    )
+    s = Setup(cfg, settings=settings)
+    s.world = TrainingWorld(cfg, s.base, s.torso, s.room, object_point=OBJECT)
+    s.skill = FindObjectSkill(cfg, s.base, s.torso, FakeRig(cfg), s.world, settings)
+    r = s.run()
+    assert r.error_code is ErrorCode.NONE, r.message
+    assert s.world.duties[:2] == [1.0, None]  # full CPU for training while standing, then restored
+    assert s.world.language_steps() >= 60
+    assert any("training the language field" in e.message for e in s.events)
+
+
+def test_not_found_after_the_training_wait_when_the_field_never_finds_it(cfg):
+    settings = FindObjectSettings(
+        scan_omega=3.0,
+        torso_timeout_s=3.0,
+        grid_wait_s=2.0,
+        language_steps_per_scan=10**6,
+        train_wait_s=1.0,
+        requery_s=0.2,
+        max_frontiers=0,
+    )
+    s = Setup(cfg, settings=settings)
+    s.world = TrainingWorld(cfg, s.base, s.torso, s.room, object_point=None)
+    s.skill = FindObjectSkill(cfg, s.base, s.torso, FakeRig(cfg), s.world, settings)
+    t0 = time.monotonic()
+    r = s.run()
+    assert r.error_code is ErrorCode.NOT_FOUND
+    assert time.monotonic() - t0 >= 1.0  # it did wait for training
+    assert s.world.duties[-1] is None
