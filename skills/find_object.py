@@ -149,7 +149,7 @@ class FindObjectSettings:
     verify_match_m: how close the 3D point under the front view's relevancy peak must be to the
     re-queried object point for the peak to count as seeing it.
     language_steps_per_scan / train_wait_s / requery_s: after the first scan the robot stands still
-    and lets the language field alone train (full CPU) until it has taken this many more steps or
+    and lets the language field train (full CPU) until it has taken this many more steps or
     ``train_wait_s`` passed (after a frontier scan: ``2 * requery_s``), querying every ``requery_s``
     and moving on as soon as the object is found (an online field answers only after it has trained;
     on a CPU a scan alone is too short).
@@ -476,7 +476,7 @@ class _Run:
         if start is None:
             return self._localize(final=final)
         t_end = time.monotonic() + wait_s
-        self.world.set_training_duty(1.0, language_only=True)  # the splat already fits its views
+        self.world.set_training_duty(1.0)
         try:
             while True:
                 steps = self.world.stats().language_steps or 0

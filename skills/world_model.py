@@ -307,16 +307,13 @@ class WorldModel:
             language_steps=self.language.step_count,
         )
 
-    def set_training_duty(self, duty: float | None, *, language_only: bool = False) -> None:
+    def set_training_duty(self, duty: float | None) -> None:
         """Let training use ``duty`` of the wall time (in (0, 1]), e.g. 1.0 while the robot stands
-        still, optionally on the language field alone; None restores the settings' ``train_duty``
-        and splat training."""
-        language_only = language_only and duty is not None
+        still; None restores the settings' ``train_duty``."""
         duty = self.settings.train_duty if duty is None else duty
         if not 0 < duty <= 1:
             raise ValueError(f"training duty must be in (0, 1], got {duty}")
         self.mapper.trainer.duty_cycle = duty
-        self.mapper.trainer.co_trainers_only = language_only
 
     def latest_view(self, camera: str) -> View | None:
         """The last capture of ``camera`` with its pose, None before one was tracked."""

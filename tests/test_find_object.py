@@ -474,9 +474,8 @@ class TrainingWorld(FakeWorldModel):
     def language_steps(self) -> int:
         return 0 if self.t0 is None else int((time.monotonic() - self.t0) * 100)
 
-    def set_training_duty(self, duty: float | None, *, language_only: bool = False) -> None:
+    def set_training_duty(self, duty: float | None) -> None:
         self.duties.append(duty)
-        self.language_only = language_only
         if duty is not None and self.t0 is None:
             self.t0 = time.monotonic()
 
@@ -499,7 +498,6 @@ def test_waits_for_the_language_field_to_train_before_answering(cfg):
     r = s.run()
     assert r.error_code is ErrorCode.NONE, r.message
     assert s.world.duties[:2] == [1.0, None]  # full CPU for training while standing, then restored
-    assert s.world.language_only is False
     assert s.world.language_steps() >= 60
     assert any("training the language field" in e.message for e in s.events)
 

@@ -222,7 +222,6 @@ class Trainer:
         self.last_result: StepResult | None = None
         self._co_trainers: list[tuple[Callable[[Trainer], object], int]] = []
         self.duty_cycle = 1.0  # share of wall time the background loop computes, in (0, 1]
-        self.co_trainers_only = False  # True: the loop runs only the co-trainers (the splat holds still)
 
     def add_co_trainer(self, fn: Callable[[Trainer], object], every: int) -> None:
         """Call ``fn(self)`` under the lock after every ``every``-th background step (language field)."""
@@ -435,10 +434,9 @@ class Trainer:
                     self._stop.wait(0.01)
                     continue
                 t0 = time.perf_counter()
-                if not self.co_trainers_only:
-                    self.step()
+                self.step()
                 for fn, every in self._co_trainers:
-                    if self.co_trainers_only or self.step_count % every == 0:
+                    if self.step_count % every == 0:
                         with self.lock:
                             fn(self)
                 busy = time.perf_counter() - t0
