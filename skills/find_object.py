@@ -169,7 +169,7 @@ class FindObjectSettings:
     reapproach_m: float = 0.3
     verify_match_m: float = 0.4
     language_steps_per_scan: int = 200
-    train_wait_s: float = 150.0
+    train_wait_s: float = 30.0
     requery_s: float = 15.0
     progress_period_s: float = 1.0
 
