@@ -111,3 +111,63 @@ def test_decode_at_several_scales_equals_decode_per_scale():
     assert (multi[0] - multi[2]).abs().max() > 1e-3
     with pytest.raises(ValueError, match="scales"):
         fld.decode_scales(feats, torch.tensor(0.3))
+
+
+def _native_hash_available() -> bool:
+    from mapping.language.field import _hash_lib
+
+    return _hash_lib() is not None
+
+
+@pytest.mark.skipif(not _native_hash_available(), reason="native hash kernel not built (no C compiler)")
+def test_native_hash_kernel_matches_torch_corners_and_gradients():
+    import mapping.language.field as field_mod
+
+    fld = LanguageField(8, np.zeros(3), np.ones(3))  # the LEGS grids: dense and hashed levels
+    x = torch.rand(3000, 3, generator=torch.Generator().manual_seed(2))
+    x[:4], x[4:8] = 1.0, 0.0  # the box faces: the last cell must interpolate onto its last vertex
+    for grid in fld.grids:
+        rows_n, w_n = grid.corners(x, "native")
+        rows_t, w_t = grid.corners(x, "torch")
+        assert torch.equal(rows_n, rows_t)
+        torch.testing.assert_close(w_n, w_t, atol=1e-6, rtol=1e-5)
+        assert int(rows_n.max()) < grid.table.shape[0]
+    g = torch.randn(3000, fld.feature_dim, generator=torch.Generator().manual_seed(3))
+    grads = []
+    for native in (True, False):
+        fld.zero_grad(set_to_none=True)
+        original = field_mod._use_native
+        field_mod._use_native = lambda kernel, t, native=native: native
+        try:
+            (fld.encode(x) * g).sum().backward()
+        finally:
+            field_mod._use_native = original
+        grads.append([grid.table.grad.coalesce() for grid in fld.grids])
+    for a, b in zip(*grads, strict=True):
+        assert torch.equal(a.indices(), b.indices())
+        torch.testing.assert_close(a.values(), b.values(), atol=1e-5, rtol=1e-4)
+
+
+def test_training_gradients_have_unique_sorted_rows_and_rowadam_matches_sparseadam():
+    from mapping.language.optim import RowAdam
+
+    fld = LanguageField(8, np.zeros(3), np.ones(3), small_config())
+    x = torch.rand(500, 3, generator=torch.Generator().manual_seed(4))
+    fld.encode(x).pow(2).sum().backward()
+    rows = fld.grids[0].table.grad._indices()[0]
+    assert bool((rows[1:] > rows[:-1]).all())  # what lets RowAdam skip the coalesce sort
+    a = torch.nn.Parameter(torch.randn(60, 4))
+    b = torch.nn.Parameter(a.detach().clone())
+    opt_a, opt_b = RowAdam([a], lr=0.05), torch.optim.SparseAdam([b], lr=0.05)
+    gen = torch.Generator().manual_seed(5)
+    for _ in range(6):  # duplicate, unsorted indices: RowAdam coalesces them itself
+        idx = torch.randint(0, 60, (40,), generator=gen)
+        for p, opt in ((a, opt_a), (b, opt_b)):
+            opt.zero_grad()
+            torch.nn.functional.embedding(idx, p, sparse=True).pow(3).sum().backward()
+            opt.step()
+    torch.testing.assert_close(a.detach(), b.detach(), atol=1e-6, rtol=1e-5)
+    with pytest.raises(ValueError, match="sparse"):
+        c = torch.nn.Parameter(torch.zeros(3))
+        c.grad = torch.ones(3)
+        RowAdam([c]).step()

@@ -14,9 +14,8 @@ from hardware.config import load_robot_config
 from mapping.language.field import FieldConfig, HashGridConfig
 from mapping.language.persistence import has_field, load_field, load_language_trainer, save_language
 from mapping.language.query import LanguageMap
-from mapping.language.trainer import LanguageTrainer, LanguageTrainerConfig, sample_pixels
+from mapping.language.trainer import LanguageTrainer, LanguageTrainerConfig
 from mapping.map_io import save_map
-from mapping.splat.rasterize import rasterize
 from mapping.splat.trainer import Trainer, TrainerConfig
 
 CENTRES = {"red": (0.8, 0.8, 0.15), "green": (2.2, 0.8, 0.15), "blue": (1.5, 2.2, 0.15)}
@@ -93,35 +92,6 @@ def trained(tmp_path_factory):
     lt.stop()
 
 
-def test_sampled_pixels_render_the_same_from_their_contributors_only(tmp_path):
-    # Four stacked opaque layers: the front ones composite the drawn pixels, the rest are hidden.
-    rng = np.random.default_rng(1)
-    g = np.arange(0.0, 3.0, 0.05)
-    layers = [np.array([(x, y, z) for x in g for y in g]) for z in (0.0, 0.02, 0.04, 0.06)]
-    means = torch.from_numpy(np.vstack(layers)).float()
-    n = len(means)
-    quats = torch.tensor([[1.0, 0, 0, 0]]).repeat(n, 1)
-    scales = torch.full((n, 3), 0.04)
-    opac = torch.full((n,), 0.95)
-    K = torch.tensor([[F, 0, (W - 1) / 2], [0, F, (H - 1) / 2], [0, 0, 1]])
-    viewmat = torch.linalg.inv(torch.from_numpy(look_at(np.array([1.5, 0.2, 1.2]), np.array([1.5, 1.5, 0]))))
-    viewmat = viewmat.float()
-    v, u, depth, used = sample_pixels(
-        means, quats, scales, opac, viewmat, K, W, H, 500, 0.5, np.random.default_rng(0), 128
-    )  # fmt: skip
-    assert v.numel() == 500 and len(set((v * W + u).tolist())) == 500
-    assert 0 < used.numel() < n // 4
-    feats = torch.from_numpy(rng.normal(size=(n, 5))).float()
-    only = torch.zeros_like(feats)
-    only[used] = feats[used]
-    full = rasterize(means, quats, scales, opac, feats, viewmat, K, W, H, max_per_tile=128)
-    part = rasterize(means, quats, scales, opac, only, viewmat, K, W, H, max_per_tile=128)
-    assert full.meta.overflow_pairs > 0  # tiles capped: the hidden layers are dropped there
-    assert full.alpha[v, u].min() > 0.5
-    torch.testing.assert_close(part.features[v, u], full.features[v, u], atol=1e-4, rtol=1e-4)
-    torch.testing.assert_close(depth, full.depth[v, u], atol=1e-4, rtol=1e-4)
-
-
 def test_training_reduces_the_loss(trained):
     _, lt, _, _, results = trained
     assert all(r is not None for r in results)
@@ -129,8 +99,11 @@ def test_training_reduces_the_loss(trained):
     last = np.mean([r.loss for r in results[-20:]])
     assert last < 0.5 * first
     assert np.mean([r.cosine for r in results[-20:]]) > 0.85
-    # pixel_fraction of the image is supervised (the floor covers every pixel).
-    assert results[-1].pixels == round(lt.lang.pixel_fraction * W * H)
+    # At most pixel_fraction of the image (under the max_pixels cap) is supervised, drawn from the
+    # pixels the splat covers (the scene fills about half of each view).
+    n_want = min(lt.config.max_pixels, round(lt.lang.pixel_fraction * W * H))
+    pixels = np.array([r.pixels for r in results])
+    assert pixels.max() <= n_want and pixels.mean() > 0.3 * n_want
 
 
 @pytest.mark.parametrize("colour", list(CENTRES))

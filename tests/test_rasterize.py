@@ -9,6 +9,7 @@ import torch
 
 from mapping.splat import native, rasterize
 from mapping.splat.blend import blend_tiles
+from mapping.splat.rasterize import pixel_weights
 from mapping.splat.reference import rasterize_dense
 
 W, H = 64, 48
@@ -273,3 +274,34 @@ def test_matches_gsplat_on_cuda():
         cos = torch.nn.functional.cosine_similarity(p.grad.cpu().flatten(), q.grad.flatten(), dim=0)
         assert cos > 0.99
     assert theirs.meta.means2d.grad is not None
+
+
+@pytest.mark.parametrize("kernel", ["torch", pytest.param("native", marks=needs_native)])
+def test_pixel_weights_composite_to_the_rasterized_image(kernel):
+    """Weights at chosen pixels reproduce the render there (capped tiles included); max_per_pixel
+    keeps the front-most Gaussians, so truncated weights sum to less than alpha."""
+    params = [p.detach().float() for p in random_scene(400, 5, seed=11)]
+    means, quats, scales, opac, feats = params
+    V, K = look_at(*POSES[1], dtype=torch.float32), intrinsics(torch.float32)
+    full = rasterize(means, quats, scales, opac, feats, V, K, W, H, max_per_tile=64, blend_kernel=kernel)
+    assert full.meta.overflow_pairs > 0  # some tiles dropped their farthest Gaussians
+    pick = torch.randperm(W * H, generator=torch.Generator().manual_seed(0))[:300]
+    u, v = pick % W, pick // W
+    pw = pixel_weights(
+        means, quats, scales, opac, V, K, W, H, u, v, max_per_tile=64, max_per_pixel=400, blend_kernel=kernel
+    )  # fmt: skip
+    assert pw.pixel.numel() > 300 and bool((pw.weight > 0).all())
+    out = torch.zeros(300, 5).index_add_(0, pw.pixel, pw.weight[:, None] * feats[pw.gaussian])
+    torch.testing.assert_close(out, full.features[v, u], atol=1e-5, rtol=1e-4)
+    torch.testing.assert_close(pw.alpha, full.alpha[v, u], atol=1e-5, rtol=1e-4)
+    covered = full.alpha[v, u] > 0.1
+    torch.testing.assert_close(pw.depth[covered], full.depth[v, u][covered], atol=1e-4, rtol=1e-4)
+    few = pixel_weights(
+        means, quats, scales, opac, V, K, W, H, u, v, max_per_tile=64, max_per_pixel=2, blend_kernel=kernel
+    )  # fmt: skip
+    counts = torch.bincount(few.pixel, minlength=300)
+    assert counts.max() == 2 and (counts < torch.bincount(pw.pixel, minlength=300)).any()
+    kept = torch.zeros(300).index_add_(0, few.pixel, few.weight)
+    assert bool((kept <= few.alpha + 1e-6).all()) and bool((kept < few.alpha - 1e-3).any())
+    with pytest.raises(ValueError, match="inside"):
+        pixel_weights(means, quats, scales, opac, V, K, W, H, u + W, v)

@@ -10,19 +10,23 @@ physical size of the image crop the target came from) to the encoder's embedding
 
 Points are normalised into the field's axis-aligned box (``lo``/``hi``, map frame) and clamped to it.
 The tables are trained with sparse gradients (:meth:`LanguageField.sparse_parameters`, for
-``torch.optim.SparseAdam``): one step touches only the entries of the points it saw. Plain PyTorch, so
-it runs on the CPU or on CUDA tensors alike.
+:class:`~mapping.language.optim.RowAdam`): one step touches only the entries of the points it saw.
+Plain PyTorch, so it runs on the CPU or on CUDA tensors alike; on the CPU the corner rows and weights
+and the corner sum's backward come from a small C kernel (``hash_kernel.c``) where it builds.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
+
+from mapping.splat import native
 
 # instant-NGP hash primes (the first dimension's prime is 1).
 _PRIMES = (1, 2654435761, 805459861)
@@ -79,6 +83,18 @@ class FieldConfig:
         )
 
 
+def distinct_rows(idx: torch.Tensor, n_rows: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Distinct values of idx (...) int in [0, n_rows) -> (rows (R,) int64 ascending, idx remapped to
+    positions in rows, same shape). Marks a dense (n_rows,) table instead of sorting: O(n)."""
+    flat = idx.reshape(-1).long()
+    mark = torch.zeros(n_rows, dtype=torch.bool, device=idx.device)
+    mark[flat] = True
+    rows = torch.nonzero(mark).squeeze(1)
+    where = torch.empty(n_rows, dtype=torch.int64, device=idx.device)
+    where[rows] = torch.arange(rows.numel(), device=idx.device)
+    return rows, where[flat].reshape(idx.shape)
+
+
 class HashGrid(nn.Module):
     """Multi-resolution hash encoding of points in the unit cube: (N, 3) in [0, 1] -> (N, L * F)."""
 
@@ -115,10 +131,22 @@ class HashGrid(nn.Module):
         h = (corner[..., 0] * _PRIMES[0]) ^ (corner[..., 1] * _PRIMES[1]) ^ (corner[..., 2] * _PRIMES[2])
         return torch.where(self.dense, dense_idx, h & self.table_mask) + self.offsets
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """x (N, 3) in [0, 1] -> (N, L * F) trilinearly interpolated features (level-major)."""
-        pos = x.detach()[:, None, :] * self.res[None, :, None]  # (N, L, 3)
-        p0 = torch.floor(pos)
+    def corners(self, x: torch.Tensor, kernel: str = "auto") -> tuple[torch.Tensor, torch.Tensor]:
+        """Table rows (N * L, 8) int32 and trilinear weights (N * L, 8) of the cell corners of x (N, 3)
+        in [0, 1] at every level (level-major; corner k = 4 dx + 2 dy + dz). ``kernel``: "native"
+        (C, float32 CPU), "torch", or "auto" (native when it applies and builds)."""
+        x = x.detach()
+        if _use_native(kernel, x):
+            n, lv = x.shape[0], self.config.n_levels
+            idx = torch.empty(n, lv, 8, dtype=torch.int32)
+            w = torch.empty(n, lv, 8)
+            x, res, dense = x.contiguous(), self.res.contiguous(), self.dense.to(torch.uint8)
+            ptrs = [t.data_ptr() for t in (x, res, dense, self.offsets, idx, w)]
+            native.run_chunks(_hash_lib().hash_corners, n, [lv, self.table_mask, *ptrs])
+            return idx.reshape(-1, 8), w.reshape(-1, 8)
+        pos = x[:, None, :] * self.res[None, :, None]  # (N, L, 3)
+        # Clamp the cell to res - 1: x = 1 lands on the last vertex (weight 1), never one past it.
+        p0 = torch.minimum(torch.floor(pos), (self.res - 1.0)[None, :, None])
         frac = pos - p0
         p0 = p0.long()
         w = [torch.stack([1.0 - frac[..., a], frac[..., a]], dim=-1) for a in range(3)]  # (N, L, 2)
@@ -129,7 +157,7 @@ class HashGrid(nn.Module):
         # table size) can ride on the first term because the others stay below it.
         n_dense = int(self.dense.sum())
         r1 = self.res.long() + 1
-        outs = []
+        groups = []
         for lo, hi, dense in ((0, n_dense, True), (n_dense, self.config.n_levels, False)):
             if lo == hi:
                 continue
@@ -148,17 +176,68 @@ class HashGrid(nn.Module):
                 idx = (t0[..., :, None, None] + t1[..., None, :, None]) + t2[..., None, None, :]
             else:
                 idx = (t0[..., :, None, None] ^ t1[..., None, :, None]) ^ t2[..., None, None, :]
-            m = idx.shape[0] * idx.shape[1]
-            # Weighted sum of the 8 corner rows = trilinear interpolation, in one fused gather.
-            out = F.embedding_bag(
-                idx.reshape(m, 8),
-                self.table,
-                mode="sum",
-                per_sample_weights=weights[:, sl].reshape(m, 8),
-                sparse=True,
-            )
-            outs.append(out.reshape(x.shape[0], -1))
-        return torch.cat(outs, dim=-1)
+            groups.append(idx.reshape(idx.shape[0], idx.shape[1], 8))
+        return torch.cat(groups, dim=1).reshape(-1, 8), weights.reshape(-1, 8)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """x (N, 3) in [0, 1] -> (N, L * F) trilinearly interpolated features (level-major)."""
+        idx, w = self.corners(x)
+        if torch.is_grad_enabled() and self.table.requires_grad:
+            # Gather each distinct row once (a step's points share ~8x fewer rows than corners), so
+            # the sparse gradient has unique, sorted rows (RowAdam then needs no sort) and the corner
+            # sum's backward is an index_add into those rows only.
+            rows, inv = distinct_rows(idx, self.table.shape[0])
+            out = _CornerSum.apply(F.embedding(rows, self.table, sparse=True), inv, w)
+        else:  # weighted sum of the 8 corner rows = trilinear interpolation, in one fused gather
+            out = F.embedding_bag(idx, self.table, mode="sum", per_sample_weights=w)
+        return out.reshape(x.shape[0], -1)
+
+
+class _CornerSum(torch.autograd.Function):
+    """(rows (R, F), idx (M, 8) int64 into rows, w (M, 8)) -> (M, F) = sum_k w[:, k] rows[idx[:, k]].
+
+    Forward is embedding_bag's fused gather; backward a native scatter-add (or an index_add): both
+    several times faster than embedding_bag's own dense backward, which sorts the indices first."""
+
+    @staticmethod
+    def forward(ctx, rows, idx, w):
+        ctx.save_for_backward(idx, w)
+        ctx.n_rows = rows.shape[0]
+        return F.embedding_bag(idx, rows, mode="sum", per_sample_weights=w)
+
+    @staticmethod
+    def backward(ctx, g):
+        idx, w = ctx.saved_tensors
+        grad = g.new_zeros(ctx.n_rows, g.shape[1])
+        if _use_native("auto", g):
+            g, idx, w = g.contiguous(), idx.contiguous(), w.contiguous()
+            ptrs = [t.data_ptr() for t in (idx, w, g, grad)]
+            _hash_lib().hash_corner_grad(0, idx.shape[0], g.shape[1], *ptrs)
+            return grad, None, None
+        contrib = (w[:, :, None] * g[:, None, :]).reshape(-1, g.shape[1])
+        return grad.index_add_(0, idx.reshape(-1), contrib), None, None
+
+
+_KERNEL = Path(__file__).with_name("hash_kernel.c")
+
+
+def _hash_lib():
+    return native.load_library(_KERNEL, {"hash_corners": (4, 6), "hash_corner_grad": (3, 4)})
+
+
+def _use_native(kernel: str, x: torch.Tensor) -> bool:
+    if kernel not in ("auto", "native", "torch"):
+        raise ValueError(f"hash kernel must be 'auto', 'native' or 'torch', got {kernel!r}")
+    if kernel == "torch":
+        return False
+    fits = x.dtype == torch.float32 and x.device.type == "cpu"
+    if kernel == "native":
+        if not fits:
+            raise ValueError("the native hash kernel needs float32 CPU points")
+        if _hash_lib() is None:
+            raise RuntimeError(f"the native hash kernel could not be built: {native.unavailable_reason()}")
+        return True
+    return fits and _hash_lib() is not None
 
 
 class LanguageField(nn.Module):
@@ -233,7 +312,7 @@ class LanguageField(nn.Module):
         return self.decode(self.encode(x), scales)
 
     def sparse_parameters(self) -> list[nn.Parameter]:
-        """The hash tables (sparse gradients: train with ``torch.optim.SparseAdam``)."""
+        """The hash tables (sparse gradients with unique rows: train with :class:`RowAdam`)."""
         return [g.table for g in self.grids]
 
     def dense_parameters(self) -> list[nn.Parameter]:

@@ -4,18 +4,20 @@ Per step (:meth:`LanguageTrainer.step`, registered as a co-trainer of the splat
 :class:`~mapping.splat.trainer.Trainer` and called from its background loop under its lock):
 1. draw a splat keyframe whose crop pyramid is embedded (:class:`~mapping.language.pyramid.PyramidWorker`
    embeds keyframes on its own thread as they arrive);
-2. draw a random ``pixel_fraction`` of the covered pixels (alpha > ``min_alpha``) from a single-channel
-   render of the Gaussians in view, which also tells which Gaussians composite those pixels
-   (:func:`sample_pixels`);
-3. evaluate the hash features (96-D) at the means of those Gaussians only (the others in view get
-   zeros, which do not reach the drawn pixels) and rasterize them as a 96-channel feature image
-   through :func:`mapping.splat.rasterize.rasterize`, geometry detached (the language loss never
-   moves the splat); at the drawn pixels, alpha-normalise the features (a convex combination of
-   per-Gaussian features, like those a query evaluates), append the metric scale
+2. draw random pixels (``pixel_fraction`` of the image, at most ``max_pixels``) that the splat covers
+   (alpha > ``min_alpha``), and the blend weights of the Gaussians composited at each of them
+   (:func:`mapping.splat.rasterize.pixel_weights`: the rasterizer's tiles and alpha rules, but
+   only at those pixels, no image rendered; geometry detached, so the language loss never moves
+   the splat);
+3. evaluate the hash features (96-D) at the means of those Gaussians only and composite them at the
+   drawn pixels with those weights (a sparse (pixels x Gaussians) product: exactly what a 96-channel
+   feature render gives there), normalised by the composited weight (a convex combination of
+   per-Gaussian features, like those a query evaluates); append the metric scale
    s = crop_fraction * H / fy * depth (the physical size of the crop at that pixel, LERF), and run
    the MLP;
 4. Huber loss (delta 1.25) against the crop-pyramid target at one random crop scale per image
-   (uniform in robot.yaml ``language.crop_pyramid``), SparseAdam on the hash tables, Adam on the MLP.
+   (uniform in robot.yaml ``language.crop_pyramid``), lazy Adam on the hash tables
+   (:class:`~mapping.language.optim.RowAdam`), Adam on the MLP.
 
 The field box is fixed at the first step: a cube of ``half_extent_m`` around the median Gaussian.
 """
@@ -23,6 +25,7 @@ The field box is fixed at the first step: a cube of ``half_extent_m`` around the
 from __future__ import annotations
 
 import threading
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,9 +34,10 @@ import torch
 import torch.nn.functional as F
 
 from mapping.language.encoders.base import Encoder
-from mapping.language.field import FieldConfig, LanguageField
+from mapping.language.field import FieldConfig, LanguageField, distinct_rows
+from mapping.language.optim import RowAdam
 from mapping.language.pyramid import PyramidWorker
-from mapping.splat.rasterize import rasterize
+from mapping.splat.rasterize import pixel_weights
 
 
 @dataclass
@@ -46,6 +50,8 @@ class LanguageTrainerConfig:
     lr_mlp: float = 5e-3
     huber_delta: float = 1.25  # LERF / LEGS
     min_alpha: float = 0.5  # pixels the splat covers less than this are not supervised
+    max_pixels: int = 4096  # cap on supervised pixels per step (LERF trains 4096 rays per step)
+    max_per_pixel: int = 128  # Gaussians composited per pixel (front to back; ~99% of the weight)
     half_extent_m: float = 8.0  # field box: this far around the map's median Gaussian, each axis
 
     def __post_init__(self) -> None:
@@ -53,6 +59,11 @@ class LanguageTrainerConfig:
             raise ValueError(f"LanguageTrainerConfig.every must be >= 1, got {self.every}")
         if not 0.0 <= self.min_alpha < 1.0:
             raise ValueError(f"LanguageTrainerConfig.min_alpha must be in [0, 1), got {self.min_alpha}")
+        if self.max_pixels < 1 or self.max_per_pixel < 1:
+            raise ValueError(
+                f"LanguageTrainerConfig.max_pixels and max_per_pixel must be >= 1, got "
+                f"{self.max_pixels}, {self.max_per_pixel}"
+            )
         if self.half_extent_m <= 0:
             raise ValueError(
                 f"LanguageTrainerConfig.half_extent_m must be positive, got {self.half_extent_m}"
@@ -85,45 +96,6 @@ def in_view(
     r = 3.0 * scales.max(dim=1).values * K[0, 0] / zs
     keep = (z > 0.05) & (u + r >= 0) & (u - r <= width) & (v + r >= 0) & (v - r <= height)
     return torch.nonzero(keep).squeeze(1)
-
-
-def sample_pixels(
-    means: torch.Tensor,
-    quats: torch.Tensor,
-    scales: torch.Tensor,
-    opacities: torch.Tensor,
-    viewmat: torch.Tensor,
-    K: torch.Tensor,
-    width: int,
-    height: int,
-    n_pixels: int,
-    min_alpha: float,
-    rng: np.random.Generator,
-    max_per_tile: int,
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor] | None:
-    """Up to ``n_pixels`` random covered pixels of a view and the Gaussians that composite them.
-
-    Inputs as :func:`mapping.splat.rasterize.rasterize` (geometry detached). One single-channel render
-    gives coverage and depth; pixels with alpha > ``min_alpha`` and depth > 0 are drawn without
-    replacement. The gradient of the drawn pixels with respect to a per-Gaussian constant is that
-    Gaussian's total blend weight there, non-zero exactly for the Gaussians those pixels composite:
-    the features of the others do not change the drawn pixels, and with many Gaussians in view most
-    of them are hidden or capped out of their tiles.
-    Returns (v (P,), u (P,) int64 pixel rows / columns, depth (P,) expected depth there, used (M,)
-    indices into the inputs), or None when no pixel is covered.
-    """
-    ones = means.new_ones(means.shape[0], 1).requires_grad_()
-    probe = rasterize(
-        means, quats, scales, opacities, ones, viewmat, K, width, height, max_per_tile=max_per_tile
-    )  # fmt: skip
-    valid = torch.nonzero(((probe.alpha > min_alpha) & (probe.depth > 0)).reshape(-1)).squeeze(1)
-    n = min(valid.numel(), n_pixels)
-    if n == 0:
-        return None
-    pick = valid[torch.from_numpy(rng.choice(valid.numel(), n, replace=False))]
-    v, u = pick // width, pick % width
-    (weight,) = torch.autograd.grad(probe.features[v, u, 0].sum(), ones)
-    return v, u, probe.depth[v, u].detach(), torch.nonzero(weight[:, 0] > 0).squeeze(1)
 
 
 def field_box(means: torch.Tensor, half_extent_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -173,7 +145,7 @@ class LanguageTrainer:
         with self.lock:
             self.field = field_
             self._optimizers = (
-                torch.optim.SparseAdam(field_.sparse_parameters(), lr=self.config.lr_tables),
+                RowAdam(field_.sparse_parameters(), lr=self.config.lr_tables),
                 torch.optim.Adam(field_.dense_parameters(), lr=self.config.lr_mlp),
             )
 
@@ -204,29 +176,41 @@ class LanguageTrainer:
         if sub.numel() == 0:
             return None
         geom = (means[sub], quats[sub], scales[sub], opac[sub])
-        cap = splat.config.max_per_tile
-        n_want = max(1, int(round(self.lang.pixel_fraction * kf.width * kf.height)))
-        pix = sample_pixels(*geom, viewmat, K, kf.width, kf.height, n_want, c.min_alpha, self._rng, cap)
-        if pix is None:
+        w, h = kf.width, kf.height
+        n_want = min(c.max_pixels, max(1, int(round(self.lang.pixel_fraction * w * h))))
+        # Draw 25% extra candidates: uncovered ones (sky, holes) are dropped after the weights say so.
+        pick = torch.from_numpy(self._rng.choice(w * h, min(w * h, n_want + n_want // 4), replace=False))
+        pw = pixel_weights(
+            *geom, viewmat, K, w, h, pick % w, pick // w,
+            max_per_tile=splat.config.max_per_tile, max_per_pixel=c.max_per_pixel,
+        )  # fmt: skip
+        ok = torch.nonzero((pw.alpha > c.min_alpha) & (pw.depth > 0)).squeeze(1)[:n_want]
+        if ok.numel() == 0:
             return None
-        v, u, depth, used = pix
-        n_pix = v.numel()
+        rows = torch.full((pick.numel(),), -1, dtype=torch.int64)
+        rows[ok] = torch.arange(ok.numel())
+        entry = rows[pw.pixel] >= 0
+        e_pix, e_w = rows[pw.pixel[entry]], pw.weight[entry]  # e_pix ascending (pixel-major entries)
+        used, e_g = distinct_rows(pw.gaussian[entry], sub.numel())
+        n_pix = ok.numel()
+        u, v, depth = pick[ok] % w, pick[ok] // w, pw.depth[ok]
+        crow = torch.zeros(n_pix + 1, dtype=torch.int64)
+        crow[1:] = torch.cumsum(torch.bincount(e_pix, minlength=n_pix), 0)
+        with warnings.catch_warnings():  # "CSR support is in beta": we use only CSR @ dense and its grad
+            warnings.simplefilter("ignore", UserWarning)
+            blend = torch.sparse_csr_tensor(crow, e_g, e_w, (n_pix, used.numel()))
+        wsum = torch.zeros(n_pix).index_add_(0, e_pix, e_w)
         with self.lock:
-            # The other Gaussians in view keep zero features: they weigh nothing at the drawn pixels, but
-            # they stay in the render so every tile keeps the same nearest max_per_tile Gaussians.
-            feats = self.field.encode(means[sub[used]])
-            feats = feats.new_zeros(sub.numel(), feats.shape[1]).index_copy(0, used, feats)
-            out = rasterize(*geom, feats, viewmat, K, kf.width, kf.height, max_per_tile=cap)
+            # Composite the hash features of the Gaussians these pixels see (a convex combination
+            # after dividing by the kept weight, like the per-Gaussian features a query evaluates).
+            feats = torch.sparse.mm(blend, self.field.encode(means[sub[used]])) / wsum[:, None]
             cp = self.lang.crop_pyramid
             frac = float(self._rng.uniform(cp.min_scale, cp.max_scale))
             # Target pixel coordinates in the (possibly larger) pyramid image of the same view.
-            uv = torch.stack(
-                [(u + 0.5) * (pyr.width / kf.width) - 0.5, (v + 0.5) * (pyr.height / kf.height) - 0.5], dim=1
-            )
+            uv = torch.stack([(u + 0.5) * (pyr.width / w) - 0.5, (v + 0.5) * (pyr.height / h) - 0.5], dim=1)
             target = pyr.targets(uv, frac)
-            world_scale = frac * kf.height / float(kf.K[1, 1]) * depth
-            alpha = out.alpha[v, u].detach()
-            pred = self.field.decode(out.features[v, u] / alpha[:, None], world_scale)
+            world_scale = frac * h / float(kf.K[1, 1]) * depth
+            pred = self.field.decode(feats, world_scale)
             loss = F.huber_loss(pred, target, delta=c.huber_delta, reduction="none").sum(-1).mean()
             for opt in self._optimizers:
                 opt.zero_grad(set_to_none=True)

@@ -158,3 +158,52 @@ def blend_tiles(
             raise ValueError(f"{name} must have shape {shape} to match uv, got {tuple(tensor.shape)}")
     native = use_native(kernel, pix, uv, conics, opacities, values)
     return BlendTiles.apply(pix, uv, conics, opacities, values, native)
+
+
+_WEIGHTS_CHUNK = 512  # pixels per chunk of the torch weights path (bounds its (P, M) tensors)
+
+
+def pixel_weights(
+    pix: torch.Tensor,
+    tile: torch.Tensor,
+    uv: torch.Tensor,
+    conics: torch.Tensor,
+    opacities: torch.Tensor,
+    max_per_pixel: int,
+    kernel: str = "auto",
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Blend weights w_i = alpha_i T_i at P chosen pixels, by the rules of :func:`blend_tiles` (no grad).
+
+    pix: (P, 2) pixel centres; tile: (P,) int64 row of uv/conics/opacities holding each pixel's
+    tile; uv, conics, opacities: per-tile depth-sorted Gaussians as in :func:`blend_tiles`.
+    Returns slot (P, K) int64 (index along M of the first K = ``max_per_pixel`` composited
+    Gaussians, front to back; -1 where fewer), weight (P, K) (0 there), and T_final (P,) (the
+    transmittance after every composited Gaussian, including any beyond K).
+    Compositing values v over these slots gives blend_tiles' output at those pixels: sum_k w_k v_k.
+    """
+    if pix.dim() != 2 or pix.shape[1] != 2 or tile.shape != (pix.shape[0],):
+        raise ValueError(f"pix must be (P, 2) and tile (P,), got {tuple(pix.shape)}, {tuple(tile.shape)}")
+    if max_per_pixel < 1:
+        raise ValueError(f"max_per_pixel must be >= 1, got {max_per_pixel}")
+    if pix.shape[0] == 0:
+        return tile.new_zeros(0, max_per_pixel), pix.new_zeros(0, max_per_pixel), pix.new_ones(0)
+    if use_native(kernel, pix, uv, conics, opacities):
+        args = [x.contiguous() for x in (pix, tile.long(), uv, conics, opacities)]
+        slot, w, count, t_final = _native.weights(*args, max_per_pixel)
+        slot = torch.where(torch.arange(max_per_pixel)[None] < count[:, None].long(), slot.long(), -1)
+        return slot, w, t_final
+    slots, ws, ts = [], [], []
+    for lo in range(0, pix.shape[0], _WEIGHTS_CHUNK):
+        t = tile[lo : lo + _WEIGHTS_CHUNK]
+        gauss, _, _ = _gauss(pix[lo : lo + _WEIGHTS_CHUNK, None], uv[t], conics[t])  # (p, 1, M)
+        w, _, _, t_final = _composite(opacities[t][:, None, :] * gauss)
+        w = w[:, 0]
+        rank = torch.cumsum(w > 0, dim=1)  # 1-based rank among the composited ones
+        keep = (w > 0) & (rank <= max_per_pixel)
+        row, col = torch.nonzero(keep, as_tuple=True)
+        slot = torch.full((w.shape[0], max_per_pixel), -1, dtype=torch.int64, device=w.device)
+        weight = w.new_zeros(w.shape[0], max_per_pixel)
+        slot[row, rank[row, col] - 1] = col
+        weight[row, rank[row, col] - 1] = w[row, col]
+        slots.append(slot), ws.append(weight), ts.append(t_final[:, 0])
+    return torch.cat(slots), torch.cat(ws), torch.cat(ts)

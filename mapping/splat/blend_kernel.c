@@ -110,3 +110,42 @@ void blend_backward(int64_t t0, int64_t t1, int64_t P, int64_t M, int64_t C, con
     }
   }
 }
+
+/* Blend weights w = alpha * T of the Gaussians composited at P chosen pixels, front to back, by the
+ * forward's rules: pix (P, 2) pixel centres; tile (P,) the tile of each pixel (row of uv/conic/opac);
+ * out_slot (P, K) int32 slots (index along M) and out_w (P, K) of the first K composited Gaussians,
+ * count (P,) how many were written, t_final (P,) the transmittance after the last composited one
+ * (including any beyond K, so 1 - t_final is the forward's alpha). */
+void blend_weights(int64_t p0, int64_t p1, int64_t M, int64_t K, const float *pix, const int64_t *tile,
+                   const float *uv, const float *conic, const float *opac, int32_t *out_slot,
+                   float *out_w, int32_t *count, float *t_final) {
+  for (int64_t p = p0; p < p1; p++) {
+    const int64_t t = tile[p];
+    const float *uv_t = uv + t * M * 2, *co_t = conic + t * M * 3, *op_t = opac + t * M;
+    const float px = pix[p * 2], py = pix[p * 2 + 1];
+    int32_t *slot = out_slot + p * K;
+    float *wout = out_w + p * K;
+    float tr = 1.0f;
+    int32_t n = 0;
+    for (int64_t m = 0; m < M; m++) {
+      const float op = op_t[m];
+      if (op <= 0.0f) continue;
+      const float dx = px - uv_t[2 * m], dy = py - uv_t[2 * m + 1];
+      const float a = co_t[3 * m], b = co_t[3 * m + 1], c = co_t[3 * m + 2];
+      const float power = -0.5f * (a * dx * dx + c * dy * dy) - b * dx * dy;
+      float alpha = op * expf(power);
+      if (alpha > ALPHA_MAX) alpha = ALPHA_MAX;
+      if (alpha < ALPHA_MIN) continue;
+      const float test = tr * (1.0f - alpha);
+      if (test < T_MIN) break;
+      if (n < K) {
+        slot[n] = (int32_t)m;
+        wout[n] = alpha * tr;
+        n++;
+      }
+      tr = test;
+    }
+    count[p] = n;
+    t_final[p] = tr;
+  }
+}

@@ -9,6 +9,11 @@ Torch backend: the image is cut into ``tile_size`` x ``tile_size`` tiles; each G
 to every tile its screen extent touches; each tile keeps its ``max_per_tile`` nearest Gaussians
 (the rest are dropped and counted in ``meta.overflow_pairs``/``meta.overflow_tiles``) and is
 composited by :func:`mapping.splat.blend.blend_tiles`.
+
+``pixel_weights`` gives, for chosen pixels only, the blend weights of the Gaussians composited there
+by the same rules and the same tiling (no image is rendered): any per-Gaussian channels composite
+to the rasterizer's output at those pixels as a weighted sum, which is how the language field
+renders its 96-D features for a few thousand supervised pixels per step (geometry fixed).
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ from dataclasses import dataclass
 
 import torch
 
+from mapping.splat import blend
 from mapping.splat.blend import blend_tiles
 from mapping.splat.projection import Projection, project_gaussians
 
@@ -163,6 +169,76 @@ def _bin_tiles(
         index[tile[keep], slot[keep]] = gauss[keep]
         overflow = torch.clamp(per_tile - max_per_tile, min=0)
     return index, int(overflow.sum()), int((overflow > 0).sum())
+
+
+@dataclass(frozen=True)
+class PixelWeights:
+    """Blend weights at P chosen pixels as E flat (pixel, Gaussian, weight) entries, front to back.
+
+    pixel (E,) int64 index into the chosen pixels; gaussian (E,) int64 index into the inputs;
+    weight (E,) w_i = alpha_i T_i; alpha (P,) accumulated opacity (as :class:`RasterOutput`);
+    depth (P,) sum_i w_i z_i / sum_i w_i over the entries (0 where a pixel has none).
+    """
+
+    pixel: torch.Tensor
+    gaussian: torch.Tensor
+    weight: torch.Tensor
+    alpha: torch.Tensor
+    depth: torch.Tensor
+
+
+@torch.no_grad()
+def pixel_weights(
+    means: torch.Tensor,
+    quats: torch.Tensor,
+    scales: torch.Tensor,
+    opacities: torch.Tensor,
+    viewmat: torch.Tensor,
+    K: torch.Tensor,
+    width: int,
+    height: int,
+    u: torch.Tensor,
+    v: torch.Tensor,
+    *,
+    near: float = 0.05,
+    far: float = 100.0,
+    tile_size: int = 16,
+    max_per_tile: int = 1024,
+    max_per_pixel: int = 256,
+    blend_kernel: str = "auto",
+) -> PixelWeights:
+    """Blend weights of the Gaussians composited at pixels (v, u) (P,) int64 rows / columns.
+
+    Inputs as :func:`rasterize` (torch backend: same tiles, the same ``max_per_tile`` nearest Gaussians
+    per tile, the same alpha rules); no gradients. Each pixel keeps its first ``max_per_pixel``
+    composited Gaussians (the ones behind carry at most the remaining transmittance). For values
+    f (N, C): ``zeros(P, C).index_add_(0, pixel, weight[:, None] * f[gaussian])`` equals
+    ``rasterize(..., f).features[v, u]`` (without background), and may carry gradients to f.
+    """
+    ones = opacities.new_ones(means.shape[0], 1)
+    _check_inputs(means, quats, scales, opacities, ones, viewmat, K, width, height, None)
+    if u.shape != v.shape or u.dim() != 1:
+        raise ValueError(f"u and v must be (P,) of the same length, got {tuple(u.shape)}, {tuple(v.shape)}")
+    if u.numel() and not (
+        0 <= int(u.min()) and int(u.max()) < width and 0 <= int(v.min()) and int(v.max()) < height
+    ):
+        raise ValueError(f"pixels must lie inside the {width}x{height} image")
+    proj = project_gaussians(means, quats, scales, opacities, viewmat, K, width, height, near, far)
+    tiles_x, tiles_y = -(-width // tile_size), -(-height // tile_size)
+    index, _, _ = _bin_tiles(proj, tiles_x, tiles_y, tile_size, max_per_tile)
+    tile = (v // tile_size) * tiles_x + u // tile_size
+    pix = torch.stack([u, v], dim=1).to(means.dtype) + 0.5
+    slot, w, t_final = blend.pixel_weights(
+        pix, tile, _with_sentinel(proj.means2d)[index], _with_sentinel(proj.conics)[index],
+        _with_sentinel(opacities)[index], max_per_pixel, kernel=blend_kernel,
+    )  # fmt: skip
+    row, k = torch.nonzero(slot >= 0, as_tuple=True)
+    gaussian = index[tile[row], slot[row, k]]
+    weight = w[row, k]
+    wsum = w.sum(dim=1)
+    zsum = torch.zeros_like(wsum).index_add_(0, row, weight * proj.depths[gaussian])
+    depth = torch.where(wsum > 0, zsum / wsum.clamp(min=1e-10), torch.zeros_like(wsum))
+    return PixelWeights(row, gaussian, weight, 1.0 - t_final, depth)
 
 
 def _with_sentinel(t: torch.Tensor) -> torch.Tensor:
