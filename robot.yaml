@@ -109,7 +109,8 @@ navigation:
                                # the footprint inflation closes the gaps between sparse seeds)
   floor_splat_radius_m: 0.30   # cap on a floor Gaussian's footprint (free evidence; obstacles win over it)
   trail_free_radius_m: 0.25    # disc around each past robot position marked free (< footprint: pose error)
-  frontier_min_cells: 5        # frontier clusters smaller than this are noise
+  blind_radius_m: 1.2          # floor this near the robot is below every camera's view: plans may cross it
+  frontier_min_cells: 15       # frontier clusters smaller than this (0.75 m at 5 cm) are not worth a stop
   follower:                    # regulated pure pursuit; the base driver enforces base.* limits below it
     rate_hz: 20.0
     cruise_speed: 0.4          # m/s (<= base.max_linear_velocity): slow enough for online mapping

@@ -233,6 +233,7 @@ class Navigation(_Strict):
     obstacle_splat_radius_m: PosFloat
     floor_splat_radius_m: PosFloat
     trail_free_radius_m: PosFloat
+    blind_radius_m: PosFloat
     frontier_min_cells: Annotated[int, Field(ge=1)]
     follower: Follower
 

@@ -176,6 +176,7 @@ def build_map(
     from mapping.language.query import LanguageMap
     from mapping.mapper import Mapper
     from sim.frame_source import CaptureTruth
+    from skills.world_model import WorldModelSettings
 
     with tempfile.TemporaryDirectory(prefix="legs-recall-") as work:
         mapper = Mapper(cfg, work)
@@ -196,6 +197,8 @@ def build_map(
             mapper.finish()
             mapper.language.pyramid.wait()
             steps0, lang0, t1 = mapper.trainer.step_count, mapper.language.step_count, time.monotonic()
+            # As the skill does while the robot stands still: the splat has little new to learn.
+            mapper.trainer.co_trainer_repeat = WorldModelSettings().still_language_repeat
             time.sleep(train_s)
             train_rates = {
                 "splat_it_per_s": (mapper.trainer.step_count - steps0) / max(time.monotonic() - t1, 1e-9),

@@ -134,6 +134,17 @@ class SimSession:
         out[..., 1] = y0 + s * p[..., 0] + c * p[..., 1]
         return out
 
+    def world_to_map(self, xyz: np.ndarray) -> np.ndarray:
+        """The inverse of :meth:`map_to_world` (..., 3) (reports draw the true path on the robot's map)."""
+        x0, y0, yaw0 = self._start_pose
+        c, s = math.cos(yaw0), math.sin(yaw0)
+        p = np.asarray(xyz, float)
+        out = p.copy()
+        dx, dy = p[..., 0] - x0, p[..., 1] - y0
+        out[..., 0] = c * dx + s * dy
+        out[..., 1] = -s * dx + c * dy
+        return out
+
     def evaluate_goal(self, query: str, object_point: np.ndarray | None = None) -> dict:
         """Where the robot stands relative to the object ``query`` names (ground truth), and how far
         the robot's ``object_point`` (map frame) lies from that object's box.

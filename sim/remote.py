@@ -192,6 +192,9 @@ class RemoteSimSession:
     def map_to_world(self, xyz: np.ndarray) -> np.ndarray:
         return self._call("map_to_world", xyz)
 
+    def world_to_map(self, xyz: np.ndarray) -> np.ndarray:
+        return self._call("world_to_map", xyz)
+
     def inject_fault(self, device: str, fault: str) -> None:
         self._call("inject_fault", device, fault)
 

@@ -9,7 +9,9 @@ Phases (each reported through :class:`Progress` events)::
 - **scan**: when the map is empty or the query is not found, rotate in place a full turn at each scan
   torso height (default robot.yaml's lowest and highest) while the :class:`~skills.world_model.WorldModel`
   maps online; when the object is still not found and ``goal.explore_if_not_found``, drive to
-  frontiers of the occupancy grid (nearest first) and turn a full circle at each.
+  frontiers of the occupancy grid (nearest first), and once none is left to viewpoints (the reachable
+  free cell farthest from every place scanned from, while that is at least ``viewpoint_spacing_m``:
+  small objects need a closer look), and turn a full circle at each.
 - **localize**: :meth:`WorldModel.query` (argmax of language relevancy over the Gaussians); NOT_FOUND
   when the best score stays under robot.yaml ``language.found_threshold`` after scanning/exploring.
 - **plan**: :func:`nav.standoff.standoff_goal` (a free pose 0.6–0.7 m from the object, facing it) and
@@ -31,10 +33,11 @@ import math
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy import ndimage
 
 from hardware.config import RobotConfig
 from hardware.diff_drive import planar_pose
@@ -42,7 +45,7 @@ from hardware.errors import HardwareFault
 from hardware.interfaces import Base, CameraRig, Torso
 from nav.follower import PathFollower, rotate_in_place
 from nav.frontier import find_frontiers
-from nav.occupancy import OCCUPIED, OccupancyGrid
+from nav.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from nav.planner import densify, plan_path
 from nav.standoff import standoff_goal
 
@@ -91,7 +94,8 @@ class FindObjectGoal:
 class Progress:
     """One progress event. phase: one of PHASES; frames / keyframes / gaussians / psnr (dB, None before
     training): the map so far; best_score: the query's best relevancy so far; pose: (x, y, yaw) map
-    frame; distance_remaining (m) and eta_s: along the path while navigating, else None."""
+    frame; distance_remaining (m) and eta_s: along the path while navigating, else None;
+    language_steps: language-field training steps so far (None without a language field)."""
 
     phase: str
     message: str
@@ -103,6 +107,7 @@ class Progress:
     pose: Pose2D | None
     distance_remaining: float | None
     eta_s: float | None
+    language_steps: int | None = None
 
 
 @dataclass
@@ -139,7 +144,9 @@ class FindObjectSettings:
 
     scan_omega: turn rate of the scan (rad/s), slow enough that visual odometry keeps up.
     scan_torso_heights: torso heights of the scan turns (default: robot.yaml min and max).
-    max_frontiers: frontiers visited per run before giving up with NOT_FOUND.
+    max_frontiers: exploration stops (frontiers, then viewpoints) per run before NOT_FOUND (targets
+    that cannot be planned to do not count, up to three times as many tries).
+    viewpoint_spacing_m: a viewpoint lies at least this far from every place the robot scanned from.
     max_replans: replans after BLOCKED per approach.
     grid_wait_s: how long to wait for the world model's first pose (first tracked frame) at the start.
     verify_frames: fresh captures to integrate after the torso moved, before verifying.
@@ -150,7 +157,7 @@ class FindObjectSettings:
     re-queried object point for the peak to count as seeing it.
     language_steps_per_scan / train_wait_s / requery_s: after the first scan the robot stands still
     and lets the language field train (full CPU) until it has taken this many more steps or
-    ``train_wait_s`` passed (after a frontier scan: ``2 * requery_s``), querying every ``requery_s``
+    ``train_wait_s`` passed (after an exploration scan: ``3 * requery_s``), querying every ``requery_s``
     and moving on as soon as the object is found (an online field answers only after it has trained;
     on a CPU a scan alone is too short).
     """
@@ -158,6 +165,7 @@ class FindObjectSettings:
     scan_omega: float = 0.4
     scan_torso_heights: tuple[float, ...] | None = None
     max_frontiers: int = 6
+    viewpoint_spacing_m: float = 2.0
     max_replans: int = 4
     plan_time_limit_s: float = 1.0
     torso_tolerance_m: float = 0.01
@@ -168,8 +176,8 @@ class FindObjectSettings:
     verify_torso_candidates: int = 9
     reapproach_m: float = 0.3
     verify_match_m: float = 0.4
-    language_steps_per_scan: int = 200
-    train_wait_s: float = 30.0
+    language_steps_per_scan: int = 400
+    train_wait_s: float = 120.0
     requery_s: float = 15.0
     progress_period_s: float = 1.0
 
@@ -287,7 +295,8 @@ class _Run:
         self.message = ""
         self.result_point: np.ndarray | None = None
         self.result_goal: Pose2D | None = None
-        self.visited: list[np.ndarray] = []
+        self.visited: list[np.ndarray] = []  # frontier centroids and viewpoints tried
+        self.scanned_from: list[np.ndarray] = []  # (x, y) of every scan
         nav = self.cfg.navigation
         if goal.standoff_m is not None:  # a requested standoff: keep the band's width around it
             half = (nav.standoff_m[1] - nav.standoff_m[0]) / 2
@@ -318,6 +327,7 @@ class _Run:
                 best_score=self.best_score,
                 pose=self.world.base_pose(),
                 distance_remaining=self.nav["distance_remaining"],
+                language_steps=st.language_steps,
                 eta_s=self.nav["eta_s"],
             )
         )
@@ -430,20 +440,38 @@ class _Run:
         point = self._train_and_localize(final=not self.goal.explore_if_not_found, wait_s=self.s.train_wait_s)
         if point is not None:
             return point
-        for n in range(self.s.max_frontiers):
-            target = self._next_frontier()
-            if target is None:
-                break
-            goal_xy, look_xy = target
-            self.enter("scan", f"exploring frontier {n + 1} at ({look_xy[0]:.2f}, {look_xy[1]:.2f})")
-            self.visited.append(look_xy)
-            yaw = math.atan2(look_xy[1] - goal_xy[1], look_xy[0] - goal_xy[0])
-            if not self._drive((float(goal_xy[0]), float(goal_xy[1]), yaw), explore=True):
-                continue
-            self._scan((None,))
-            point = self._train_and_localize(final=False, wait_s=2 * self.s.requery_s)
-            if point is not None:
-                return point
+        try:
+            stops = 0
+            for _ in range(3 * self.s.max_frontiers):  # targets that cannot be reached do not count as stops
+                if stops >= self.s.max_frontiers:
+                    break
+                # The stop worth most: a frontier scores its distance from the places scanned from plus its
+                # length (unknown boundary it may reveal); a viewpoint its distance alone (coverage).
+                options = {"frontier": self._next_frontier(), "viewpoint": self._next_viewpoint()}
+                options = {k: t for k, t in options.items() if t is not None}
+                if not options:
+                    break
+                kind = max(options, key=lambda k: options[k][2])
+                goal_xy, look_xy, _ = options[kind]
+                self.enter("scan", f"exploring {kind} {stops + 1} at ({goal_xy[0]:.2f}, {goal_xy[1]:.2f})")
+                self.visited.append(look_xy if kind == "frontier" else goal_xy)
+                yaw = math.atan2(look_xy[1] - goal_xy[1], look_xy[0] - goal_xy[0])
+                if not self._drive((float(goal_xy[0]), float(goal_xy[1]), yaw), explore=True):
+                    continue
+                stops += 1
+                self._scan((None,))
+                point = self._train_and_localize(final=False, wait_s=3 * self.s.requery_s)
+                if point is not None:
+                    return point
+        except _Stop as stop:  # the time ran out while searching: the answer is "not found"
+            if stop.code is not ErrorCode.TIMEOUT:
+                raise
+            best = "none" if self.best_score is None else f"{self.best_score:.2f}"
+            raise _Stop(
+                ErrorCode.NOT_FOUND,
+                f"{self.goal.query!r} not found before the time limit ({stops} exploration stops; best "
+                f"relevancy {best} < threshold {self.cfg.language.found_threshold})",
+            ) from None
         best = "none" if self.best_score is None else f"{self.best_score:.2f}"
         raise _Stop(
             ErrorCode.NOT_FOUND,
@@ -453,6 +481,7 @@ class _Run:
 
     def _scan(self, heights: tuple[float | None, ...]) -> None:
         self.check()
+        self.scanned_from.append(np.asarray(self.pose()[:2], float))
         code, message = scan_in_place(
             self.skill.base,
             self.skill.torso,
@@ -514,25 +543,71 @@ class _Run:
             )
         return None
 
-    def _next_frontier(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """(free reachable cell centre (2,), frontier centroid (2,)) of the nearest unvisited frontier."""
+    def _gap(self, xy: np.ndarray) -> np.ndarray:
+        """Distance (...,) of points xy (..., 2) from the robot, every scan position and tried stop."""
+        seen = np.array([self.pose()[:2], *self.scanned_from, *self.visited], float).reshape(-1, 2)
+        return np.linalg.norm(np.asarray(xy, float)[..., None, :] - seen, axis=-1).min(axis=-1)
+
+    def _next_frontier(self) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """(free cell centre (2,) near it, frontier centroid (2,), value) of the unvisited frontier of
+        highest value = distance from the places scanned from + frontier length (m); None if none."""
         self.check()
         raw, inflated = self.world.occupancy(fresh=True)
-        here = np.asarray(self.pose()[:2])
         frontiers = find_frontiers(raw, min_size_cells=self.cfg.navigation.frontier_min_cells)
+        # A frontier lying wholly in the blind ring around a scan position (floor below the cameras)
+        # cannot be seen by turning there again: skip it.
+        blind = self.cfg.navigation.blind_radius_m
+        spots = np.array(self.scanned_from, float).reshape(-1, 2)
+
+        def in_blind_ring(f) -> bool:
+            xy = raw.cell_to_world(f.cells)
+            return len(spots) > 0 and bool(
+                (np.linalg.norm(xy[:, None] - spots[None], axis=2).min(axis=1) <= blind).all()
+            )
+
         fresh = [
             f
             for f in frontiers
             if all(np.linalg.norm(np.asarray(f.centroid_xy) - v) > 0.5 for v in self.visited)
+            and not in_blind_ring(f)
         ]
-        fresh.sort(key=lambda f: np.linalg.norm(np.asarray(f.centroid_xy) - here))
+        best = None
         for f in fresh:
             c = np.asarray(f.centroid_xy, float)
             free = nearest_free(inflated, c, max_m=1.5)
-            if free is not None:
-                return free, c
-            self.visited.append(c)
-        return None
+            if free is None:
+                self.visited.append(c)
+                continue
+            value = float(self._gap(free)) + f.size * raw.resolution
+            if best is None or value > best[2]:
+                best = (free, c, value)
+        return best
+
+    def _next_viewpoint(self) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """(free cell centre (2,), a point 1 m beyond it along the way there) of the free cell reachable
+        from the robot that lies farthest from every scan position and tried viewpoint (farthest-point
+        coverage: the first stops reach the far ends of the room, where small objects were seen only
+        from afar), if at least ``viewpoint_spacing_m`` away; else None."""
+        self.check()
+        _, inflated = self.world.occupancy(fresh=True)
+        here = np.asarray(self.pose()[:2], float)
+        opened = open_blind_zone(inflated, here, self.cfg.navigation.blind_radius_m)
+        labels, _ = ndimage.label(opened.data == FREE)
+        start = nearest_free(opened, here, max_m=1.0)  # the robot may stand in an inflation zone
+        if start is None:
+            return None
+        rc = opened.world_to_cell(start)
+        free = np.argwhere((labels == labels[rc[0], rc[1]]) & (inflated.data == FREE))
+        if len(free) == 0:
+            return None
+        centres = inflated.cell_to_world(free)
+        gap = self._gap(centres)
+        best = int(np.argmax(gap))
+        if gap[best] < self.s.viewpoint_spacing_m:
+            return None
+        goal = centres[best]
+        heading = (goal - here) / max(float(np.linalg.norm(goal - here)), 1e-6)
+        return goal, goal + heading, float(gap[best])
 
     # -- plan / navigate -------------------------------------------------------------------------
     def _approach(self, point: np.ndarray) -> None:
@@ -669,7 +744,8 @@ def drive_to(
         pose = world.base_pose()
         if pose is None:
             return DriveOutcome(ErrorCode.HARDWARE_FAULT, "the world model has no pose of the robot", path)
-        res = plan_path(inflated, pose[:2], goal[:2], time_limit_s=plan_time_limit_s, raw=raw)
+        plannable = open_blind_zone(inflated, pose[:2], world.cfg.navigation.blind_radius_m)
+        res = plan_path(plannable, pose[:2], goal[:2], time_limit_s=plan_time_limit_s, raw=raw)
         if not res.ok or res.path is None:
             code = _PLAN_ERRORS.get(res.error or "", ErrorCode.NO_VALID_PATH)
             return DriveOutcome(
@@ -755,6 +831,22 @@ def scan_in_place(
         if code is not ErrorCode.NONE:
             return code, f"scan turn {result.status.lower()}: {result.message}"
     return ErrorCode.NONE, f"scanned {len(heights)} turn(s)"
+
+
+def open_blind_zone(inflated: OccupancyGrid, xy: np.ndarray, radius_m: float) -> OccupancyGrid:
+    """A copy of ``inflated`` whose UNKNOWN cells within ``radius_m`` of ``xy`` are FREE.
+
+    The floor right around the robot is below every camera's view, so after a scan in place the robot
+    stands in a ring of never-observed cells that would wall it in; obstacles there stick up into the
+    view (and their inflation stays OCCUPIED), so crossing the ring is safe (Nav2's planners allow
+    unknown space for the same reason).
+    """
+    data = inflated.data.copy()
+    rc = np.argwhere(data == UNKNOWN)
+    if len(rc):
+        near = np.linalg.norm(inflated.cell_to_world(rc) - np.asarray(xy, float), axis=1) <= radius_m
+        data[rc[near, 0], rc[near, 1]] = FREE
+    return replace(inflated, data=data)
 
 
 def path_length(path: np.ndarray) -> float:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import shutil
+import signal
 import sys
 import threading
 import time
@@ -108,6 +109,8 @@ def format_progress(p: Progress, elapsed_s: float) -> str:
     ]
     if p.psnr is not None:
         parts.append(f"PSNR {p.psnr:.1f} dB")
+    if p.language_steps is not None:
+        parts.append(f"lang {p.language_steps}")
     if p.best_score is not None:
         parts.append(f"score {p.best_score:.2f}")
     if p.distance_remaining is not None:
@@ -117,11 +120,17 @@ def format_progress(p: Progress, elapsed_s: float) -> str:
     return " | ".join(parts) + (f" | {p.message}" if p.message else "")
 
 
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def run_mission(args: argparse.Namespace) -> int:
     text = command_text(args)
     options: dict[str, Any] = {"scene": args.scene, "seed": args.seed}
     if args.start is not None:
         options["start"] = tuple(args.start)
+    # A service manager stops with SIGTERM: end like Ctrl-C, so the report and the map are still written.
+    signal.signal(signal.SIGTERM, _interrupt)
     summary = execute_mission(
         load_robot_config(),
         text,
@@ -220,8 +229,10 @@ def _record(
     rec.planned_path = skill.last_path
     rec.trajectory = world.trajectory()
     true_traj = getattr(robot, "true_trajectory", None)
-    if true_traj is not None:
-        rec.true_trajectory = true_traj()[:, 1:3]
+    to_map = getattr(robot, "world_to_map", None)
+    if true_traj is not None and to_map is not None:  # evaluation only: drawn in the robot's map frame
+        xy = true_traj()[:, 1:3]
+        rec.true_trajectory = to_map(np.c_[xy, np.zeros(len(xy))])[:, :2]
     if summary["object_point"] is not None:
         rec.object_point = np.asarray(summary["object_point"], float)
     if summary["goal_pose"] is not None:

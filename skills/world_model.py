@@ -46,9 +46,16 @@ class WorldModelSettings:
     (it sleeps in between), in (0, 1]; torch_threads: intra-op threads while started (restored on
     stop); grid_period_s: how often the background thread refreshes the occupancy grids;
     language_max_age_s: how stale the cached language map may get;
-    trail_spacing_m: spacing of the recorded robot positions (free space for the grid)."""
+    trail_spacing_m: spacing of the recorded robot positions (free space for the grid);
+    still_capture_hz / still_language_repeat / still_torch_threads: while the robot stands still for
+    training (:meth:`set_training_duty`): capture rate (still frames add nothing to the map, and
+    capturing and tracking them took most of the CPU), language-field steps per splat step (the splat
+    of a still robot has little new to learn; the field needs hundreds of steps) and intra-op threads."""
 
     capture_hz: float = 5.0
+    still_capture_hz: float = 0.5
+    still_language_repeat: int = 4
+    still_torch_threads: int = 2
     train_duty: float = 0.5
     torch_threads: int = 1
     grid_period_s: float = 1.0
@@ -56,10 +63,18 @@ class WorldModelSettings:
     trail_spacing_m: float = 0.05
 
     def __post_init__(self) -> None:
-        if not self.capture_hz > 0:
-            raise ValueError(f"WorldModelSettings.capture_hz must be > 0, got {self.capture_hz}")
+        if not self.capture_hz > 0 or not self.still_capture_hz > 0:
+            raise ValueError(
+                f"WorldModelSettings.capture_hz and still_capture_hz must be > 0, got "
+                f"{self.capture_hz}, {self.still_capture_hz}"
+            )
         if not 0 < self.train_duty <= 1:
             raise ValueError(f"WorldModelSettings.train_duty must be in (0, 1], got {self.train_duty}")
+        if self.still_language_repeat < 1 or self.still_torch_threads < 1:
+            raise ValueError(
+                f"WorldModelSettings.still_language_repeat and still_torch_threads must be >= 1, got "
+                f"{self.still_language_repeat}, {self.still_torch_threads}"
+            )
         if self.torch_threads < 1:
             raise ValueError(f"WorldModelSettings.torch_threads must be >= 1, got {self.torch_threads}")
 
@@ -116,6 +131,7 @@ class WorldModel:
         self.torso = torso
         self.rig = rig
         self.settings = settings or WorldModelSettings()
+        self._capture_hz = self.settings.capture_hz  # lowered while standing still for training
         self.mapper = Mapper(cfg, workdir, encoder=encoder)
         self.mapper.trainer.duty_cycle = self.settings.train_duty
         assert self.mapper.language is not None  # the Mapper trains the language field by default
@@ -208,9 +224,9 @@ class WorldModel:
                     self._fed_odom = odo
 
     def _capture_loop(self) -> None:
-        period = 1.0 / self.settings.capture_hz
         while not self._stop.is_set():
             t0 = time.monotonic()
+            period = 1.0 / self._capture_hz
             self._add_odometry()
             rig = self.rig.capture()
             self._add_odometry()  # bracket the capture so its stamp interpolates
@@ -308,12 +324,17 @@ class WorldModel:
         )
 
     def set_training_duty(self, duty: float | None) -> None:
-        """Let training use ``duty`` of the wall time (in (0, 1]), e.g. 1.0 while the robot stands
-        still; None restores the settings' ``train_duty``."""
-        duty = self.settings.train_duty if duty is None else duty
+        """The robot stands still: let training use ``duty`` of the wall time (in (0, 1]), capture at
+        ``still_capture_hz``, take ``still_language_repeat`` language steps per splat step and use
+        ``still_torch_threads``; None (moving again) restores the moving settings."""
+        s, still = self.settings, duty is not None
+        duty = s.train_duty if duty is None else duty
         if not 0 < duty <= 1:
             raise ValueError(f"training duty must be in (0, 1], got {duty}")
         self.mapper.trainer.duty_cycle = duty
+        self.mapper.trainer.co_trainer_repeat = s.still_language_repeat if still else 1
+        self._capture_hz = s.still_capture_hz if still else s.capture_hz
+        torch.set_num_threads(s.still_torch_threads if still else s.torch_threads)
 
     def latest_view(self, camera: str) -> View | None:
         """The last capture of ``camera`` with its pose, None before one was tracked."""

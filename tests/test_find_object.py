@@ -5,6 +5,7 @@ Every error code, cancel, faults (base stopped), progress events and verificatio
 from __future__ import annotations
 
 import math
+import re
 import threading
 import time
 from dataclasses import replace
@@ -23,6 +24,7 @@ from skills.find_object import (
     Progress,
     best_torso_height,
     heatmap_peak_point,
+    open_blind_zone,
     path_blocked,
     point_in_view,
 )
@@ -131,10 +133,39 @@ def test_not_found_without_exploring(cfg):
     assert s.base.turned >= 1.9 * math.pi
 
 
-def test_not_found_when_nothing_is_left_to_explore(cfg):
-    s = Setup(cfg, visible=lambda w: False, settings=ONE_TURN)  # the whole room is known: no frontiers
-    r = s.run(explore_if_not_found=True)
+def test_not_found_when_the_exploration_stops_are_used_up(cfg):
+    # The whole room is known (no frontiers): the skill tries two viewpoints, then gives up.
+    s = Setup(cfg, visible=lambda w: False, settings=replace(ONE_TURN, max_frontiers=2))
+    r = s.run(explore_if_not_found=True, timeout_s=120.0)
     assert r.error_code is ErrorCode.NOT_FOUND, r.message
+    assert len({e.message for e in s.events if "exploring viewpoint" in e.message}) == 2
+
+
+def test_time_running_out_while_exploring_is_not_found_with_the_base_stopped(cfg):
+    s = Setup(cfg, visible=lambda w: False, settings=ONE_TURN)
+    r = s.run(explore_if_not_found=True, timeout_s=10.0)
+    assert r.error_code is ErrorCode.NOT_FOUND, r.message
+    assert "before the time limit" in r.message
+    assert any("exploring viewpoint" in e.message for e in s.events)  # it was searching, not scanning
+
+
+def test_visits_viewpoints_when_no_frontier_is_left_and_the_object_needs_a_closer_look(cfg):
+    # The room is fully mapped from the start, but the object is recognised only from within 2.5 m.
+    def near(w):
+        return math.dist(w.base.pose[:2], OBJECT[:2]) < 2.5
+
+    s = Setup(cfg, start=(-2.5, -2.5, 0.0), visible=near, settings=ONE_TURN)
+    # The floor 0.4-1.0 m around the start is below the cameras: a never-observed ring that walls the
+    # robot in unless the planner may cross it, and whose frontier no scan can clear.
+    ring = np.linalg.norm(s.room._xy - np.array([-2.5, -2.5]), axis=2)
+    s.room.known[(ring > 0.4) & (ring < 1.0)] = False
+    r = s.run(timeout_s=120.0)
+    assert r.error_code is ErrorCode.NONE, r.message
+    assert not any("frontier" in e.message for e in s.events)
+    stops = {e.message for e in s.events if "exploring viewpoint" in e.message}
+    spots = [(-2.5, -2.5)] + [tuple(map(float, re.findall(r"-?\d+\.\d+", m)[-2:])) for m in sorted(stops)]
+    assert len(spots) >= 2
+    assert all(math.dist(p, q) >= 2.0 - 0.05 for i, p in enumerate(spots) for q in spots[:i])
 
 
 def test_explores_a_frontier_when_the_scan_does_not_find_it(cfg):
@@ -520,3 +551,26 @@ def test_not_found_after_the_training_wait_when_the_field_never_finds_it(cfg):
     assert r.error_code is ErrorCode.NOT_FOUND
     assert time.monotonic() - t0 >= 1.0  # it did wait for training
     assert s.world.duties[-1] is None
+
+
+def test_the_blind_ring_around_the_robot_is_plannable_but_obstacles_stay_blocked():
+    from nav.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+    from nav.planner import plan_path
+
+    # Free room; a never-observed ring 0.3-1.0 m around the robot (below the cameras); an inflated
+    # obstacle reaching into the ring.
+    data = np.full((80, 80), FREE, np.int8)
+    grid = OccupancyGrid(data, 0.05, (-2.0, -2.0))
+    centres = grid.cell_to_world(np.argwhere(np.ones_like(data, bool))).reshape(80, 80, 2)
+    r = np.linalg.norm(centres, axis=2)
+    data[(r > 0.3) & (r < 1.0)] = UNKNOWN
+    data[(np.abs(centres[..., 0] - 0.8) < 0.15) & (np.abs(centres[..., 1]) < 0.15)] = OCCUPIED
+    walled = OccupancyGrid(data, 0.05, (-2.0, -2.0))
+    assert not plan_path(walled, (0.0, 0.0), (1.6, 1.6), time_limit_s=0.5).ok
+    opened = open_blind_zone(walled, np.zeros(2), 1.2)
+    assert plan_path(opened, (0.0, 0.0), (1.6, 1.6), time_limit_s=0.5).ok
+    assert int(opened.values_at(np.array([0.8, 0.0]))) == OCCUPIED  # obstacles are kept
+    assert int(opened.values_at(np.array([0.0, 0.6]))) == FREE
+    assert (walled.data == UNKNOWN).any()  # the input is not modified
+    far = open_blind_zone(walled, np.array([1.5, 1.5]), 0.5)
+    assert int(far.values_at(np.array([0.0, 0.6]))) == UNKNOWN

@@ -52,6 +52,8 @@ def test_session_exposes_hardware_and_measures_the_goal(robot_cfg, separate_proc
         assert robot.evaluate_goal("volleyball")["distance_to_object_m"] is None
         # The robot's map frame starts at its start pose: a map point is compared in the world frame.
         assert robot.map_to_world(np.array([1.0, 0.0, 0.5])) == pytest.approx([3.0, 2.0, 0.5])
+        p = np.array([[0.3, -1.2, 0.5], [2.0, 4.0, 1.0]])
+        assert robot.world_to_map(robot.map_to_world(p)) == pytest.approx(p)
         c = np.array(ev["gt_object_center"])
         assert robot.evaluate_goal("kettle", c - [2.0, 2.0, 0.0])["object_point_error_m"] == 0.0
         far = robot.evaluate_goal("kettle", c - [2.0, 2.0, 0.0] + [0.0, 0.0, 3.0])["object_point_error_m"]

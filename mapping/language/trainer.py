@@ -3,7 +3,8 @@
 Per step (:meth:`LanguageTrainer.step`, registered as a co-trainer of the splat
 :class:`~mapping.splat.trainer.Trainer` and called from its background loop under its lock):
 1. draw a splat keyframe whose crop pyramid is embedded (:class:`~mapping.language.pyramid.PyramidWorker`
-   embeds keyframes on its own thread as they arrive);
+   embeds keyframes on its own thread as they arrive), with probability proportional to
+   1 / (1 + language steps it has had), so new views are learnt first;
 2. draw random pixels (``pixel_fraction`` of the image, at most ``max_pixels``) that the splat covers
    (alpha > ``min_alpha``), and the blend weights of the Gaussians composited at each of them
    (:func:`mapping.splat.rasterize.pixel_weights`: the rasterizer's tiles and alpha rules, but
@@ -128,6 +129,7 @@ class LanguageTrainer:
         self._optimizers: tuple[torch.optim.Optimizer, torch.optim.Optimizer] | None = None
         self._rng = np.random.default_rng(seed)
         self.step_count = 0
+        self._trained: dict[int, int] = {}  # language steps per keyframe id
         self.last_result: LanguageStepResult | None = None
         self.lock = threading.Lock()  # guards the field against a concurrent reader (save, query cache)
 
@@ -161,7 +163,11 @@ class LanguageTrainer:
         ready = [i for i in self.pyramid.ready_ids() if i in splat.store.keyframes]
         if not ready or len(splat.model) == 0:
             return None
-        kf = splat.store.keyframes[ready[int(self._rng.integers(len(ready)))]]
+        # Favour the keyframes trained least (new ones start at zero), so views from a new place are
+        # learnt soon after they arrive instead of in proportion to their share of all keyframes.
+        trained = np.array([self._trained.get(i, 0) for i in ready], float)
+        p = 1.0 / (1.0 + trained)
+        kf = splat.store.keyframes[ready[int(self._rng.choice(len(ready), p=p / p.sum()))]]
         pyr = self.pyramid.get(kf.id)
         m, c = splat.model, self.config
         with torch.no_grad():
@@ -218,6 +224,7 @@ class LanguageTrainer:
             for opt in self._optimizers:
                 opt.step()
             self.step_count += 1
+            self._trained[kf.id] = self._trained.get(kf.id, 0) + 1
             with torch.no_grad():
                 cos = F.cosine_similarity(pred, target, dim=-1).mean().item()
         result = LanguageStepResult(self.step_count, kf.id, loss.item(), cos, n_pix)

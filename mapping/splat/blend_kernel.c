@@ -18,6 +18,17 @@
 #define ALPHA_MAX 0.99f
 #define T_MIN 1e-4f
 
+/* alpha of one Gaussian (mean uv[2], conic[3], opacity op) at pixel centre (px, py): clamped to
+ * ALPHA_MAX; 0 when skipped (below ALPHA_MIN, or a padding slot with op <= 0). */
+static inline float splat_alpha(float px, float py, const float *uv, const float *conic, float op) {
+  if (op <= 0.0f) return 0.0f;
+  const float dx = px - uv[0], dy = py - uv[1];
+  const float power = -0.5f * (conic[0] * dx * dx + conic[2] * dy * dy) - conic[1] * dx * dy;
+  float alpha = op * expf(power);
+  if (alpha > ALPHA_MAX) alpha = ALPHA_MAX;
+  return alpha < ALPHA_MIN ? 0.0f : alpha;
+}
+
 void blend_forward(int64_t t0, int64_t t1, int64_t P, int64_t M, int64_t C, const float *pix,
                    const float *uv, const float *conic, const float *opac, const float *values,
                    float *out, float *t_final, int32_t *n_used) {
@@ -32,14 +43,8 @@ void blend_forward(int64_t t0, int64_t t1, int64_t P, int64_t M, int64_t C, cons
       float tr = 1.0f;
       int32_t last = 0;
       for (int64_t m = 0; m < M; m++) {
-        const float op = op_t[m];
-        if (op <= 0.0f) continue;
-        const float dx = px - uv_t[2 * m], dy = py - uv_t[2 * m + 1];
-        const float a = co_t[3 * m], b = co_t[3 * m + 1], c = co_t[3 * m + 2];
-        const float power = -0.5f * (a * dx * dx + c * dy * dy) - b * dx * dy;
-        float alpha = op * expf(power);
-        if (alpha > ALPHA_MAX) alpha = ALPHA_MAX;
-        if (alpha < ALPHA_MIN) continue;
+        const float alpha = splat_alpha(px, py, uv_t + 2 * m, co_t + 3 * m, op_t[m]);
+        if (alpha == 0.0f) continue;
         const float test = tr * (1.0f - alpha);
         if (test < T_MIN) break;
         const float w = alpha * tr;
@@ -128,14 +133,8 @@ void blend_weights(int64_t p0, int64_t p1, int64_t M, int64_t K, const float *pi
     float tr = 1.0f;
     int32_t n = 0;
     for (int64_t m = 0; m < M; m++) {
-      const float op = op_t[m];
-      if (op <= 0.0f) continue;
-      const float dx = px - uv_t[2 * m], dy = py - uv_t[2 * m + 1];
-      const float a = co_t[3 * m], b = co_t[3 * m + 1], c = co_t[3 * m + 2];
-      const float power = -0.5f * (a * dx * dx + c * dy * dy) - b * dx * dy;
-      float alpha = op * expf(power);
-      if (alpha > ALPHA_MAX) alpha = ALPHA_MAX;
-      if (alpha < ALPHA_MIN) continue;
+      const float alpha = splat_alpha(px, py, uv_t + 2 * m, co_t + 3 * m, op_t[m]);
+      if (alpha == 0.0f) continue;
       const float test = tr * (1.0f - alpha);
       if (test < T_MIN) break;
       if (n < K) {

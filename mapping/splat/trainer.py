@@ -222,6 +222,7 @@ class Trainer:
         self.last_result: StepResult | None = None
         self._co_trainers: list[tuple[Callable[[Trainer], object], int]] = []
         self.duty_cycle = 1.0  # share of wall time the background loop computes, in (0, 1]
+        self.co_trainer_repeat = 1  # steps per co-trainer turn (raised while the splat has little new)
 
     def add_co_trainer(self, fn: Callable[[Trainer], object], every: int) -> None:
         """Call ``fn(self)`` under the lock after every ``every``-th background step (language field)."""
@@ -437,8 +438,9 @@ class Trainer:
                 self.step()
                 for fn, every in self._co_trainers:
                     if self.step_count % every == 0:
-                        with self.lock:
-                            fn(self)
+                        for _ in range(max(1, self.co_trainer_repeat)):
+                            with self.lock:  # released in between: keyframes may arrive
+                                fn(self)
                 busy = time.perf_counter() - t0
                 # Idle so that computing takes at most duty_cycle of the wall time (and always a little,
                 # to let add_keyframe/update_keyframe_poses take the lock).

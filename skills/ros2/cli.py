@@ -236,7 +236,10 @@ def run_find(args: argparse.Namespace) -> int:
             cancel=cancel,
         )
     finally:
-        executor.shutdown(timeout_sec=1.0)
+        # Join the spin thread before the node goes: a spinning thread alive at interpreter exit
+        # aborts the process in rclpy's C++ layer ("terminate called without an active exception").
+        executor.shutdown(timeout_sec=5.0)
+        spinner.join(timeout=5.0)
         node.destroy_node()
         rclpy.try_shutdown()
     if args.json:
