@@ -439,7 +439,9 @@ def test_close_leaves_the_drives_powered_off_and_silent(rig):
     _drive(base, 0.4, 0.0, 0.6)
     base.close()
     for emu in (rig.left, rig.right):
-        assert emu.standstill_at is not None and emu.state is EmuState.SWITCH_ON_DISABLED
+        # close() returns once the disable command is on the bus; the drive applies it on its own thread.
+        assert _until(lambda e=emu: e.state is EmuState.SWITCH_ON_DISABLED, 0.2), emu.state
+        assert emu.standstill_at is not None
         assert _until(lambda e=emu: e.nmt_state == "PRE-OPERATIONAL", 0.2)
     time.sleep(0.4)  # longer than the RPDO deadline: communication was reset, so no fault follows
     assert rig.left.state is EmuState.SWITCH_ON_DISABLED and rig.left.error_code == 0

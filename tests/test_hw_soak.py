@@ -131,6 +131,11 @@ def _soak(robot_cfg, duration_s: float, seed: int) -> tuple[SoakStats, dict[str,
 def _end_fault(base, rig, episode: dict, timeout: float, stats: SoakStats) -> None:
     """Check the fault was latched and both drives stopped in time; clear it and reset the base."""
     fault, onset = episode["kind"], episode["onset"]
+    # The episode may end just as the detection is due (e.g. a heartbeat 300 ms overdue after a 0.5 s
+    # episode): allow the scheduler a little slack; the stop latency below is measured from the onset.
+    wait_until = time.monotonic() + 0.5
+    while base.status().state is not DriveState.FAULT and time.monotonic() < wait_until:
+        time.sleep(0.005)
     status = base.status()
     assert status.state is DriveState.FAULT, f"{fault} not detected: {status}"
     assert isinstance(base.safety.fault, EXPECTED[fault]), f"{fault} latched as {base.safety.fault!r}"
