@@ -146,6 +146,7 @@ class WorldModel:
         self._grids: tuple[float, OccupancyGrid, OccupancyGrid] | None = None
         self._grid_lock = threading.Lock()
         self._stop = threading.Event()
+        self._wake_capture = threading.Event()  # a new capture rate or stop: do not sleep out the old period
         self._threads: list[threading.Thread] = []
         self._users = 0
         self._users_lock = threading.Lock()
@@ -188,6 +189,7 @@ class WorldModel:
             if self._users > 0:
                 return
             self._stop.set()
+            self._wake_capture.set()
             for t in self._threads:
                 t.join()
             self._threads = []
@@ -210,6 +212,7 @@ class WorldModel:
             except BaseException as e:  # surfaced by check()/stop(): a dead thread must not be silent
                 self._error = e
                 self._stop.set()
+                self._wake_capture.set()
                 with self._cond:
                     self._cond.notify_all()
 
@@ -231,7 +234,8 @@ class WorldModel:
             rig = self.rig.capture()
             self._add_odometry()  # bracket the capture so its stamp interpolates
             self._integrate(rig)
-            self._stop.wait(max(0.0, period - (time.monotonic() - t0)))
+            self._wake_capture.wait(max(0.0, period - (time.monotonic() - t0)))
+            self._wake_capture.clear()
 
     def _integrate(self, rig: RigFrames) -> None:
         self.mapper.add_frames(rig)  # keyframes also go to the language field's crop-pyramid worker
@@ -334,6 +338,7 @@ class WorldModel:
         self.mapper.trainer.duty_cycle = duty
         self.mapper.trainer.co_trainer_repeat = s.still_language_repeat if still else 1
         self._capture_hz = s.still_capture_hz if still else s.capture_hz
+        self._wake_capture.set()  # moving again: the next capture is due now, not 2 s later
         torch.set_num_threads(s.still_torch_threads if still else s.torch_threads)
 
     def latest_view(self, camera: str) -> View | None:

@@ -428,6 +428,18 @@ def test_world_model_maps_online_and_serves_the_skill(robot_cfg, tmp_path):
         assert inflated.shape == raw.shape
         q = world.query("red")
         assert q.query == "red" and (q.found is False or q.point is not None)
+        # Standing still for training: captures slow to still_capture_hz, the field takes several
+        # steps per splat step on more threads; moving again restores all of it at once.
+        world.set_training_duty(1.0)
+        assert world.wait_for_frames(1, timeout_s=3.0)  # a capture at the still rate: 2 s to the next
+        n0 = world.stats().frames
+        time.sleep(0.8)
+        assert world.stats().frames - n0 <= 1  # 0.5 Hz instead of 10 Hz
+        assert world.mapper.trainer.co_trainer_repeat == WorldModelSettings().still_language_repeat
+        assert torch.get_num_threads() == WorldModelSettings().still_torch_threads
+        world.set_training_duty(None)
+        assert world.wait_for_frames(2, timeout_s=0.8)  # at once, not after the rest of the 2 s period
+        assert world.mapper.trainer.co_trainer_repeat == 1 and torch.get_num_threads() == 1
         world.stop()
         assert world.running  # the first user still holds it
     finally:
