@@ -166,11 +166,16 @@ def load_alignment(map_dir: Path) -> Alignment:
 
 
 def build_map(
-    cfg: RobotConfig, records, *, train_s: float, save_to: Path | None
+    cfg: RobotConfig,
+    records,
+    *,
+    train_s: float,
+    save_to: Path | None,
+    log: Callable[[str], None] = lambda line: None,
 ) -> tuple[LanguageMap, Alignment, dict]:
     """Map ``records`` (robot records with :class:`~sim.frame_source.CaptureTruth` interleaved, from a
     live traversal or a recording) with language on, train ``train_s`` more, align the map to the
-    truth; optionally save it with the alignment."""
+    truth; optionally save it with the alignment. Progress goes to ``log``."""
     from hardware.bag import TorsoReading
     from hardware.interfaces import Odometry, RigFrames
     from mapping.language.query import LanguageMap
@@ -182,6 +187,7 @@ def build_map(
         mapper = Mapper(cfg, work)
         truth: dict[float, CaptureTruth] = {}
         t0 = time.monotonic()
+        n_frames = 0
         mapper.start_training()
         try:
             for rec in records:
@@ -191,11 +197,22 @@ def build_map(
                     mapper.add_odometry(rec)
                 elif isinstance(rec, RigFrames):
                     mapper.add_frames(rec)
+                    n_frames += 1
+                    if n_frames % 25 == 0:
+                        st = mapper.stats()
+                        log(
+                            f"mapped {n_frames} captures in {time.monotonic() - t0:.0f} s: {st.keyframes} "
+                            f"keyframes, {st.gaussians} Gaussians, {mapper.language.step_count} field steps"
+                        )
                 elif not isinstance(rec, TorsoReading):
                     raise TypeError(f"unexpected record {type(rec).__name__}")
             stream_s = time.monotonic() - t0
             mapper.finish()
             mapper.language.pyramid.wait()
+            log(
+                f"all {n_frames} captures mapped in {time.monotonic() - t0:.0f} s; "
+                f"training {train_s:.0f} s more"
+            )
             steps0, lang0, t1 = mapper.trainer.step_count, mapper.language.step_count, time.monotonic()
             # As the skill does while the robot stands still: the splat has little new to learn.
             mapper.trainer.co_trainer_repeat = WorldModelSettings().still_language_repeat
@@ -302,7 +319,9 @@ def run_recall(args: argparse.Namespace) -> int:
                 cfg, scene=args.scene, traversal=args.traversal, capture_hz=args.capture_hz,
                 downscale=args.downscale, max_duration_s=args.max_duration, with_truth=True, log=log,
             )  # fmt: skip
-        lmap, align, info = build_map(cfg, records, train_s=args.train_seconds, save_to=args.save_map)
+        lmap, align, info = build_map(
+            cfg, records, train_s=args.train_seconds, save_to=args.save_map, log=log
+        )
     result = evaluate_recall(cfg, args.scene, lmap, align, RecallSettings(seed=args.seed), log)
     result["mapping"] = info
     if args.json:
