@@ -447,7 +447,12 @@ class _Run:
                     break
                 # The stop worth most: a frontier scores its distance from the places scanned from plus its
                 # length (unknown boundary it may reveal); a viewpoint its distance alone (coverage).
-                options = {"frontier": self._next_frontier(), "viewpoint": self._next_viewpoint()}
+                self.check()
+                raw, inflated = self.world.occupancy(fresh=True)  # one grid build serves both candidates
+                options = {
+                    "frontier": self._next_frontier(raw, inflated),
+                    "viewpoint": self._next_viewpoint(inflated),
+                }
                 options = {k: t for k, t in options.items() if t is not None}
                 if not options:
                     break
@@ -548,11 +553,12 @@ class _Run:
         seen = np.array([self.pose()[:2], *self.scanned_from, *self.visited], float).reshape(-1, 2)
         return np.linalg.norm(np.asarray(xy, float)[..., None, :] - seen, axis=-1).min(axis=-1)
 
-    def _next_frontier(self) -> tuple[np.ndarray, np.ndarray, float] | None:
+    def _next_frontier(
+        self, raw: OccupancyGrid, inflated: OccupancyGrid
+    ) -> tuple[np.ndarray, np.ndarray, float] | None:
         """(free cell centre (2,) near it, frontier centroid (2,), value) of the unvisited frontier of
-        highest value = distance from the places scanned from + frontier length (m); None if none."""
-        self.check()
-        raw, inflated = self.world.occupancy(fresh=True)
+        highest value = distance from the places scanned from + frontier length (m); None if none.
+        raw / inflated: the world model's occupancy grids."""
         frontiers = find_frontiers(raw, min_size_cells=self.cfg.navigation.frontier_min_cells)
         # A frontier lying wholly in the blind ring around a scan position (floor below the cameras)
         # cannot be seen by turning there again: skip it.
@@ -583,13 +589,12 @@ class _Run:
                 best = (free, c, value)
         return best
 
-    def _next_viewpoint(self) -> tuple[np.ndarray, np.ndarray, float] | None:
+    def _next_viewpoint(self, inflated: OccupancyGrid) -> tuple[np.ndarray, np.ndarray, float] | None:
         """(free cell centre (2,), a point 1 m beyond it along the way there) of the free cell reachable
         from the robot that lies farthest from every scan position and tried viewpoint (farthest-point
         coverage: the first stops reach the far ends of the room, where small objects were seen only
-        from afar), if at least ``viewpoint_spacing_m`` away; else None."""
-        self.check()
-        _, inflated = self.world.occupancy(fresh=True)
+        from afar), if at least ``viewpoint_spacing_m`` away; else None. inflated: the world model's
+        inflated occupancy grid."""
         here = np.asarray(self.pose()[:2], float)
         opened = open_blind_zone(inflated, here, self.cfg.navigation.blind_radius_m)
         labels, _ = ndimage.label(opened.data == FREE)
