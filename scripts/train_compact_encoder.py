@@ -1,13 +1,15 @@
 """Render training crops in the simulator and train the compact encoder (image CNN + text projection).
 
     nice -n 10 .venv/bin/python scripts/train_compact_encoder.py \
-        --out mapping/language/encoders/weights/compact_v1.safetensors
+        --out mapping/language/encoders/weights/compact_v2.safetensors
 
 Steps: (1) render random views of all four scenes and cut labelled crops (:mod:`sim.crops`);
 (2) embed every class's training texts once with the frozen MiniLM; (3) train the image tower and
 the text projection with a CLIP-style symmetric InfoNCE loss over all classes (one text sampled per
-class per step), the projection kept near the identity so that unseen phrasings (the evaluation
-queries are object names, never training texts) keep MiniLM's neighbourhoods; (4) evaluate on the
+class per step) plus a binary cross-entropy on LERF's relevancy logit (the crop's own text above the
+canonical negatives, the other objects' texts below them), the projection kept near the identity
+so that unseen phrasings (the evaluation queries are object names, never training texts) keep
+MiniLM's neighbourhoods; (4) evaluate on the
 crops of held-out views: retrieval of the object's scene name among the scene's queried names, and
 LERF relevancy against the canonical negatives. Writes the weights and ``<out>.json`` (metrics).
 Everything is seeded; re-running with the same arguments reproduces the data and the schedule.
@@ -82,6 +84,25 @@ def relevancy(img: torch.Tensor, q: torch.Tensor, neg: torch.Tensor) -> torch.Te
     return p.min(dim=-1).values
 
 
+def negatives(text_emb: torch.Tensor, proj: torch.Tensor, idx: list[int]) -> torch.Tensor:
+    """(K, D) projected, normalised canonical negatives ("object", "things", ...)."""
+    return F.normalize(text_emb[idx] @ proj.T, dim=-1)
+
+
+def relevancy_loss(f: torch.Tensor, t: torch.Tensor, neg: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Binary cross-entropy on LERF's relevancy logit 10 (f.t - max_k f.neg_k), the quantity a query
+    thresholds: a crop's own object text above the canonical negatives, every other object text below.
+    InfoNCE alone ranks the classes but leaves the negatives far from all object crops, so any object
+    name scored > 0.5 on any object's crop. f (B, D), t (C, D) object texts, neg (K, D),
+    target (B, C) one-hot (all zero for background crops)."""
+    logit = LERF_TEMPERATURE * (f @ t.T - (f @ neg.T).max(1, keepdim=True).values)  # (B, C)
+    pos = target > 0
+    loss_pos = F.softplus(-logit[pos]).mean() if pos.any() else logit.sum() * 0
+    # The hardest few other objects per crop: most of the C - 1 are easy and would dilute the mean.
+    hard = logit.masked_fill(pos, -1e4).topk(5, dim=1).values
+    return loss_pos + F.softplus(hard).mean()
+
+
 def evaluate(model, proj, minilm, data: CropSet, classes, scenes) -> dict:
     """Held-out metrics (see the module docstring), per scene and overall."""
     model.eval()
@@ -97,7 +118,7 @@ def evaluate(model, proj, minilm, data: CropSet, classes, scenes) -> dict:
 
         neg = enc(list(GENERIC_PHRASES))
         out: dict = {"scenes": {}}
-        tot = {"n": 0, "top1": 0, "rel": 0, "bg_n": 0, "bg_ok": 0}
+        tot = {"n": 0, "top1": 0, "rel": 0, "other": 0, "bg_n": 0, "bg_ok": 0}
         for si, scene in enumerate(scenes):
             names = REQUIRED_OBJECTS[scene.name]
             q = enc(names)
@@ -110,6 +131,9 @@ def evaluate(model, proj, minilm, data: CropSet, classes, scenes) -> dict:
             top1 = (sims.argmax(1) == qi[obj]).float()
             rel = relevancy(img[obj], q, neg)
             rel_ok = (rel[torch.arange(len(rel)), qi[obj]] > 0.5).float()
+            # Cross-object false positives: another queried name scores > 0.5 on an object's crop.
+            rel_other = rel.scatter(1, qi[obj][:, None], 0.0).max(1).values
+            other_ok = (rel_other < 0.5).float()
             bg = m & torch.from_numpy(data.generic)
             bg_rel = relevancy(img[bg], q, neg).max(1).values
             per_obj = {
@@ -119,6 +143,7 @@ def evaluate(model, proj, minilm, data: CropSet, classes, scenes) -> dict:
                 "object_crops": int(obj.sum()),
                 "name_top1": float(top1.mean()),
                 "name_relevancy_gt_0.5": float(rel_ok.mean()),
+                "other_names_relevancy_lt_0.5": float(other_ok.mean()),
                 "background_crops": int(bg.sum()),
                 "background_max_relevancy_lt_0.5": float((bg_rel < 0.5).float().mean()),
                 "name_top1_per_object": per_obj,
@@ -126,6 +151,7 @@ def evaluate(model, proj, minilm, data: CropSet, classes, scenes) -> dict:
             tot["n"] += int(obj.sum())
             tot["top1"] += float(top1.sum())
             tot["rel"] += float(rel_ok.sum())
+            tot["other"] += float(other_ok.sum())
             tot["bg_n"] += int(bg.sum())
             tot["bg_ok"] += float((bg_rel < 0.5).sum())
         # Training-task accuracy: the crop's class among all classes (mean of its training texts).
@@ -140,6 +166,7 @@ def evaluate(model, proj, minilm, data: CropSet, classes, scenes) -> dict:
         out["class_top1_all_classes"] = float((pred == torch.from_numpy(data.label)).float().mean())
         out["name_top1"] = tot["top1"] / max(tot["n"], 1)
         out["name_relevancy_gt_0.5"] = tot["rel"] / max(tot["n"], 1)
+        out["other_names_relevancy_lt_0.5"] = tot["other"] / max(tot["n"], 1)
         out["background_max_relevancy_lt_0.5"] = tot["bg_ok"] / max(tot["bg_n"], 1)
         out["object_crops"], out["background_crops"] = tot["n"], tot["bg_n"]
     model.train()
@@ -151,11 +178,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", required=True, type=Path, help="weights file to write (.safetensors)")
     ap.add_argument("--views", type=int, default=600, help="rendered views per scene")
     ap.add_argument("--heldout", type=float, default=0.15, help="fraction of each scene's views held out")
-    ap.add_argument("--epochs", type=int, default=14)
+    ap.add_argument("--epochs", type=int, default=24)
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--lr", type=float, default=3e-3)
     ap.add_argument(
         "--proj-reg", type=float, default=1.0, help="weight of ||W - I||^2 on the text projection"
+    )
+    ap.add_argument(
+        "--rel-weight",
+        type=float,
+        default=1.0,
+        help="weight of the LERF-relevancy loss (own text above the canonical negatives, others below)",
     )
     ap.add_argument("--seed", type=int, default=0)
     # One thread by default: on a shared, oversubscribed CPU two spinning OpenMP threads made a step
@@ -211,6 +244,7 @@ def main(argv: list[str] | None = None) -> int:
         text_idx.append(list(range(k, k + len(c.texts))))
         k += len(c.texts)
     generic = next(i for i, c in enumerate(classes) if c.key == GENERIC_KEY)
+    is_object = torch.tensor([not c.key.startswith("background:") for c in classes])
 
     model = ImageTower(MINILM_DIM)
     proj = torch.nn.Parameter(torch.eye(MINILM_DIM))
@@ -257,7 +291,13 @@ def main(argv: list[str] | None = None) -> int:
             tl = logits.T[present].log_softmax(1)  # (P, B)
             tp = target.T[present]
             loss_t2i = -((tp * tl).sum(1) / tp.sum(1)).mean()
-            loss = 0.5 * (loss_i2t + loss_t2i) + args.proj_reg * ((proj - eye) ** 2).sum()
+            loss_rel = relevancy_loss(f, t[is_object], negatives(text_emb, proj, text_idx[generic]),
+                                      target[:, is_object])  # fmt: skip
+            loss = (
+                0.5 * (loss_i2t + loss_t2i)
+                + args.rel_weight * loss_rel
+                + args.proj_reg * ((proj - eye) ** 2).sum()
+            )
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

@@ -43,6 +43,7 @@ from hardware.config import RobotConfig
 from hardware.diff_drive import planar_pose
 from hardware.errors import HardwareFault
 from hardware.interfaces import Base, CameraRig, Torso
+from nav.coverage import coverage_gain
 from nav.follower import PathFollower, rotate_in_place
 from nav.frontier import find_frontiers
 from nav.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
@@ -144,9 +145,18 @@ class FindObjectSettings:
 
     scan_omega: turn rate of the scan (rad/s), slow enough that visual odometry keeps up.
     scan_torso_heights: torso heights of the scan turns (default: robot.yaml min and max).
-    max_frontiers: exploration stops (frontiers, then viewpoints) per run before NOT_FOUND (targets
-    that cannot be planned to do not count, up to three times as many tries).
+    max_frontiers: exploration stops (closer looks, frontiers, viewpoints) per run before NOT_FOUND
+    (targets that cannot be planned to do not count, up to three times as many tries).
     viewpoint_spacing_m: a viewpoint lies at least this far from every place the robot scanned from.
+    look_range_m: objects are recognised from at most about this far (the compact encoder's training
+    views are 0.8-3.2 m): exploration stops are chosen to bring the cameras this close to the
+    surfaces not yet seen from nearby (:func:`nav.coverage.coverage_gain`).
+    min_view_gain_m2: a viewpoint must bring at least this much unseen surface (grid area) into range.
+    lookout_score: a map candidate scoring at least this (but under the found threshold) is worth a
+    closer look: the next stop is a free cell ``lookout_m`` from it, before any other stop.
+    give_up_steps: when exploring is allowed, stop waiting for the field after a scan once it has
+    taken this many steps: a closer look at a candidate (the crop evidence finds one within seconds)
+    or another stop pays more than waiting for the field to learn a far, small object.
     max_replans: replans after BLOCKED per approach.
     grid_wait_s: how long to wait for the world model's first pose (first tracked frame) at the start.
     verify_frames: fresh captures to integrate after the torso moved, before verifying.
@@ -166,6 +176,11 @@ class FindObjectSettings:
     scan_torso_heights: tuple[float, ...] | None = None
     max_frontiers: int = 6
     viewpoint_spacing_m: float = 2.0
+    look_range_m: float = 3.0
+    min_view_gain_m2: float = 0.5
+    lookout_score: float = 0.25
+    lookout_m: float = 1.5
+    give_up_steps: int = 150
     max_replans: int = 4
     plan_time_limit_s: float = 1.0
     torso_tolerance_m: float = 0.01
@@ -297,6 +312,7 @@ class _Run:
         self.result_goal: Pose2D | None = None
         self.visited: list[np.ndarray] = []  # frontier centroids and viewpoints tried
         self.scanned_from: list[np.ndarray] = []  # (x, y) of every scan
+        self.candidates: list = []  # the last query's candidates (point (3,), score), best first
         nav = self.cfg.navigation
         if goal.standoff_m is not None:  # a requested standoff: keep the band's width around it
             half = (nav.standoff_m[1] - nav.standoff_m[0]) / 2
@@ -445,21 +461,27 @@ class _Run:
             for _ in range(3 * self.s.max_frontiers):  # targets that cannot be reached do not count as stops
                 if stops >= self.s.max_frontiers:
                     break
-                # The stop worth most: a frontier scores its distance from the places scanned from plus its
-                # length (unknown boundary it may reveal); a viewpoint its distance alone (coverage).
+                # A promising candidate is looked at from closer first; otherwise the stop that brings
+                # the most unseen surface within recognition range (a frontier's or a viewpoint's).
                 self.check()
-                raw, inflated = self.world.occupancy(fresh=True)  # one grid build serves both candidates
-                options = {
-                    "frontier": self._next_frontier(raw, inflated),
-                    "viewpoint": self._next_viewpoint(inflated),
-                }
+                raw, inflated = self.world.occupancy(fresh=True)  # one grid build serves all candidates
+                options = {"candidate": self._next_lookout(inflated)}
+                if options["candidate"] is None:
+                    gain = coverage_gain(
+                        raw, np.array(self.scanned_from, float), range_m=self.s.look_range_m
+                    ) * raw.resolution**2  # fmt: skip
+                    options = {
+                        "frontier": self._next_frontier(raw, inflated, gain),
+                        "viewpoint": self._next_viewpoint(inflated, gain),
+                    }
                 options = {k: t for k, t in options.items() if t is not None}
                 if not options:
                     break
                 kind = max(options, key=lambda k: options[k][2])
-                goal_xy, look_xy, _ = options[kind]
-                self.enter("scan", f"exploring {kind} {stops + 1} at ({goal_xy[0]:.2f}, {goal_xy[1]:.2f})")
-                self.visited.append(look_xy if kind == "frontier" else goal_xy)
+                goal_xy, look_xy, value = options[kind]
+                what = f"a closer look at a candidate (score {value:.2f})" if kind == "candidate" else kind
+                self.enter("scan", f"exploring {what} {stops + 1} at ({goal_xy[0]:.2f}, {goal_xy[1]:.2f})")
+                self.visited.append(goal_xy if kind == "viewpoint" else look_xy)
                 yaw = math.atan2(look_xy[1] - goal_xy[1], look_xy[0] - goal_xy[0])
                 if not self._drive((float(goal_xy[0]), float(goal_xy[1]), yaw), explore=True):
                     continue
@@ -518,6 +540,8 @@ class _Run:
                 point = self._localize(final=final and done)
                 if point is not None or done:
                     return point
+                if not final and steps - start >= self.s.give_up_steps:
+                    return None  # a closer look or another stop now pays more than waiting for the field
                 self.enter("localize", f"training the language field ({steps - start} steps since the scan)")
                 t_next = min(t_end, time.monotonic() + self.s.requery_s)
                 while time.monotonic() < t_next:
@@ -534,6 +558,7 @@ class _Run:
         self.enter("localize", f"querying the map for {self.goal.query!r}")
         q = self.world.query(self.goal.query)
         self.best_score = q.score if self.best_score is None else max(self.best_score, q.score)
+        self.candidates = list(q.candidates)
         if q.found and q.point is not None:
             self.message = (
                 f"found {self.goal.query!r} at {np.round(q.point, 2).tolist()} (score {q.score:.2f})"
@@ -548,17 +573,37 @@ class _Run:
             )
         return None
 
-    def _gap(self, xy: np.ndarray) -> np.ndarray:
-        """Distance (...,) of points xy (..., 2) from the robot, every scan position and tried stop."""
-        seen = np.array([self.pose()[:2], *self.scanned_from, *self.visited], float).reshape(-1, 2)
+    def _next_lookout(self, inflated: OccupancyGrid) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """(free cell (2,) ``lookout_m`` from it, candidate xy (2,), score) of the best candidate of the
+        last query scoring at least ``lookout_score`` that no scan or tried stop has been within
+        ``lookout_m`` + 0.5 m of; None if none. inflated: the world model's inflated occupancy grid."""
+        for c in self.candidates:
+            if c.score < self.s.lookout_score:
+                break
+            xy = np.asarray(c.point, float)[:2]
+            if float(self._gap(xy, include_robot=False)) <= self.s.lookout_m + 0.5:
+                continue
+            goal = nearest_free_ring(inflated, xy, self.pose()[:2], self.s.lookout_m)
+            if goal is None:
+                self.visited.append(xy)
+                continue
+            return goal, xy, float(c.score)
+        return None
+
+    def _gap(self, xy: np.ndarray, *, include_robot: bool = True) -> np.ndarray:
+        """Distance (...,) of points xy (..., 2) from every scan position and tried stop (and the robot)."""
+        here = [self.pose()[:2]] if include_robot else []
+        seen = np.array([*here, *self.scanned_from, *self.visited], float).reshape(-1, 2)
+        if len(seen) == 0:
+            return np.full(np.shape(xy)[:-1], np.inf)
         return np.linalg.norm(np.asarray(xy, float)[..., None, :] - seen, axis=-1).min(axis=-1)
 
     def _next_frontier(
-        self, raw: OccupancyGrid, inflated: OccupancyGrid
+        self, raw: OccupancyGrid, inflated: OccupancyGrid, gain: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, float] | None:
-        """(free cell centre (2,) near it, frontier centroid (2,), value) of the unvisited frontier of
-        highest value = distance from the places scanned from + frontier length (m); None if none.
-        raw / inflated: the world model's occupancy grids."""
+        """(free cell centre (2,) near it, frontier centroid (2,), value) of the unvisited frontier whose
+        free cell has the highest coverage ``gain`` (m^2 of unseen surface in range, per cell of
+        ``raw``); None if none. raw / inflated: the world model's occupancy grids."""
         frontiers = find_frontiers(raw, min_size_cells=self.cfg.navigation.frontier_min_cells)
         # A frontier lying wholly in the blind ring around a scan position (floor below the cameras)
         # cannot be seen by turning there again: skip it.
@@ -584,17 +629,20 @@ class _Run:
             if free is None:
                 self.visited.append(c)
                 continue
-            value = float(self._gap(free)) + f.size * raw.resolution
+            rc = raw.world_to_cell(free)
+            value = float(gain[rc[0], rc[1]])
             if best is None or value > best[2]:
                 best = (free, c, value)
         return best
 
-    def _next_viewpoint(self, inflated: OccupancyGrid) -> tuple[np.ndarray, np.ndarray, float] | None:
-        """(free cell centre (2,), a point 1 m beyond it along the way there) of the free cell reachable
-        from the robot that lies farthest from every scan position and tried viewpoint (farthest-point
-        coverage: the first stops reach the far ends of the room, where small objects were seen only
-        from afar), if at least ``viewpoint_spacing_m`` away; else None. inflated: the world model's
-        inflated occupancy grid."""
+    def _next_viewpoint(
+        self, inflated: OccupancyGrid, gain: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """(free cell centre (2,), a point 1 m beyond it along the way there, value) of the free cell
+        reachable from the robot, at least ``viewpoint_spacing_m`` from every scan position and tried
+        stop, with the highest coverage ``gain`` (m^2 of unseen surface within ``look_range_m``, per
+        cell of the grid), if that is at least ``min_view_gain_m2``; else None. inflated: the world
+        model's inflated occupancy grid."""
         here = np.asarray(self.pose()[:2], float)
         opened = open_blind_zone(inflated, here, self.cfg.navigation.blind_radius_m)
         labels, _ = ndimage.label(opened.data == FREE)
@@ -606,13 +654,14 @@ class _Run:
         if len(free) == 0:
             return None
         centres = inflated.cell_to_world(free)
-        gap = self._gap(centres)
-        best = int(np.argmax(gap))
-        if gap[best] < self.s.viewpoint_spacing_m:
+        value = np.where(self._gap(centres) >= self.s.viewpoint_spacing_m, gain[free[:, 0], free[:, 1]], -1.0)
+        # Among equal gains the nearest: a metre of driving costs far less than a scan.
+        best = int(np.argmax(value - 1e-3 * np.linalg.norm(centres - here, axis=1)))
+        if value[best] < self.s.min_view_gain_m2:
             return None
         goal = centres[best]
         heading = (goal - here) / max(float(np.linalg.norm(goal - here)), 1e-6)
-        return goal, goal + heading, float(gap[best])
+        return goal, goal + heading, float(value[best])
 
     # -- plan / navigate -------------------------------------------------------------------------
     def _approach(self, point: np.ndarray) -> None:
@@ -870,6 +919,22 @@ def nearest_free(grid: OccupancyGrid, xy: np.ndarray, *, max_m: float) -> np.nda
     d = np.linalg.norm(centres - np.asarray(xy, float), axis=1)
     i = int(np.argmin(d))
     return centres[i] if d[i] <= max_m else None
+
+
+def nearest_free_ring(
+    grid: OccupancyGrid, xy: np.ndarray, from_xy: np.ndarray, radius_m: float, width_m: float = 0.3
+) -> np.ndarray | None:
+    """Centre (2,) of the free cell ``radius_m`` (+- ``width_m``) from ``xy`` nearest to ``from_xy``,
+    or None when that ring has no free cell."""
+    free = np.argwhere(grid.data == FREE)
+    if len(free) == 0:
+        return None
+    centres = grid.cell_to_world(free)
+    ring = np.abs(np.linalg.norm(centres - np.asarray(xy, float), axis=1) - radius_m) <= width_m
+    if not ring.any():
+        return None
+    centres = centres[ring]
+    return centres[int(np.argmin(np.linalg.norm(centres - np.asarray(from_xy, float), axis=1)))]
 
 
 def path_blocked(

@@ -33,6 +33,7 @@ from hardware.config import RobotConfig
 from hardware.diff_drive import planar_pose
 from hardware.errors import HardwareFault
 from hardware.interfaces import Base, CameraFrame, CameraRig, Odometry, RigFrames, Torso
+from mapping.language.crop_evidence import CropEvidence, index_keyframes, with_crop_evidence
 from mapping.language.encoders import Encoder
 from mapping.language.query import LanguageMap, QueryResult
 from mapping.language.trainer import LanguageTrainer
@@ -45,7 +46,8 @@ class WorldModelSettings:
     """capture_hz: rig capture rate; train_duty: share of wall time the training thread may compute
     (it sleeps in between), in (0, 1]; torch_threads: intra-op threads while started (restored on
     stop); grid_period_s: how often the background thread refreshes the occupancy grids;
-    language_max_age_s: how stale the cached language map may get;
+    language_max_age_s: how stale the cached language map may get; crop_evidence: queries also read
+    the keyframes' crop embeddings directly (:mod:`mapping.language.crop_evidence`);
     trail_spacing_m: spacing of the recorded robot positions (free space for the grid);
     still_capture_hz / still_language_repeat / still_torch_threads: while the robot stands still for
     training (:meth:`set_training_duty`): capture rate (still frames add nothing to the map, and
@@ -60,6 +62,7 @@ class WorldModelSettings:
     torch_threads: int = 1
     grid_period_s: float = 1.0
     language_max_age_s: float = 5.0
+    crop_evidence: bool = True
     trail_spacing_m: float = 0.05
 
     def __post_init__(self) -> None:
@@ -138,6 +141,12 @@ class WorldModel:
         self.language: LanguageTrainer = self.mapper.language
         self._lmap: tuple[float, LanguageMap] | None = None
         self._lmap_lock = threading.Lock()
+        self._evidence = (
+            CropEvidence(self.language.encoder, list(cfg.language.negatives))
+            if self.settings.crop_evidence
+            else None
+        )
+        self._evidence_lock = threading.Lock()
         self._cond = threading.Condition()
         self._frames: dict[str, View] = {}
         self._frame_count = 0
@@ -379,12 +388,25 @@ class WorldModel:
             return lmap
 
     def query(self, text: str) -> QueryResult:
-        """Localize ``text`` in the map (:meth:`mapping.language.query.LanguageMap.query`); not found,
-        with score 0, before the language field has trained."""
+        """Localize ``text`` in the map: the field's answer (:meth:`mapping.language.query.LanguageMap.query`;
+        nothing before the field has trained) merged with the keyframes' crop evidence
+        (:mod:`mapping.language.crop_evidence`, when ``settings.crop_evidence``)."""
+        t0 = time.perf_counter()
         lmap = self.language_map()
         if lmap is None:
-            return QueryResult(text, False, None, 0.0, 0.0, [], np.zeros(0, np.float32), 0.0)
-        return lmap.query(text)
+            res = QueryResult(text, False, None, 0.0, 0.0, [], np.zeros(0, np.float32), 0.0)
+        else:
+            res = lmap.query(text)
+        if self._evidence is None:
+            return res
+        with self._evidence_lock:  # indexing new keyframes and reading them, one query at a time
+            poses = index_keyframes(
+                self._evidence, self.language.pyramid, dict(self.mapper.trainer.store.keyframes)
+            )
+            extra = self._evidence.candidates(text, poses)
+        res = with_crop_evidence(res, extra, self.cfg.language.found_threshold)
+        res.latency_ms = (time.perf_counter() - t0) * 1000.0
+        return res
 
     def heatmap(
         self, text: str, T_world_cam: np.ndarray, K: np.ndarray, width: int, height: int

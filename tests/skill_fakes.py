@@ -12,7 +12,7 @@ import math
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -180,6 +180,13 @@ class FakeQuery:
     found: bool
     point: np.ndarray | None
     score: float
+    candidates: list[FakeCandidate] = field(default_factory=list)
+
+
+@dataclass
+class FakeCandidate:
+    point: np.ndarray
+    score: float
 
 
 class Room:
@@ -224,7 +231,8 @@ class FakeWorldModel:
     """Perfect localization (the fake base's pose) over a :class:`Room`.
 
     ``visible(world) -> bool`` says when the object at ``object_point`` has been seen (e.g. after the
-    scan has turned); the query then scores ``score_found``, else ``score_missing``. ``on_pose``:
+    scan has turned); the query then scores ``score_found``, else ``score_missing`` (with the object as
+    a candidate of that score when ``missing_candidate``). ``on_pose``:
     called with the pose on each occupancy() call (tests reveal map parts or add obstacles there).
     ``view_depth``: the front camera's depth image value (m) for verification (small = occluded).
     """
@@ -240,12 +248,14 @@ class FakeWorldModel:
         visible: Callable[[FakeWorldModel], bool] = lambda w: True,
         score_found: float = 0.8,
         score_missing: float = 0.3,
+        missing_candidate: bool = False,
         view_depth: float = 8.0,
     ) -> None:
         self.cfg, self.base, self.torso, self.room = cfg, base, torso, room
         self.object_point = None if object_point is None else np.asarray(object_point, float)
         self.visible = visible
         self.score_found, self.score_missing = score_found, score_missing
+        self.missing_candidate = missing_candidate
         self.view_depth = view_depth
         self.on_pose: Callable[[tuple[float, float, float]], None] | None = None
         self.error: BaseException | None = None
@@ -287,7 +297,10 @@ class FakeWorldModel:
                 self.object_point,
                 self.score_found,
             )
-        return FakeQuery(text, False, None, self.score_missing)
+        cands = []
+        if self.missing_candidate and self.object_point is not None:
+            cands = [FakeCandidate(self.object_point, self.score_missing)]
+        return FakeQuery(text, False, None, self.score_missing, cands)
 
     def heatmap(
         self, text: str, T_world_cam: np.ndarray, K: np.ndarray, width: int, height: int

@@ -96,7 +96,8 @@ def test_compact_text_paraphrases_closer_than_unrelated(compact) -> None:
         assert e[0] @ e[1] > e[0] @ e[2] + 0.05, (q, para, other)
 
 
-def test_compact_kettle_crop_scores_its_description_highest(compact) -> None:
+def _kitchen_counter_crops() -> dict[str, np.ndarray]:
+    """Crops (1.6x the 2D box) of the objects a front-camera view of the kitchen counter shows."""
     from sim.ground_truth import boxes_2d
     from sim.scene import load_scene
     from sim.world import SimWorld
@@ -107,10 +108,18 @@ def test_compact_kettle_crop_scores_its_description_highest(compact) -> None:
     s = robot.mapping.image_downscale
     with SimWorld(scene, robot, start=(2.5, 5.5, math.pi / 2)) as world:
         out = world.render("front", cam.resolution[0] // s, cam.resolution[1] // s)
-    u0, v0, u1, v1 = boxes_2d(out.seg, scene)["kettle"]
-    side = int(max(u1 - u0, v1 - v0) * 1.6)
-    cu, cv = (u0 + u1) // 2, (v0 + v1) // 2
-    crop = out.rgb[max(cv - side // 2, 0) : cv + side // 2, max(cu - side // 2, 0) : cu + side // 2]
+    crops = {}
+    for name, (u0, v0, u1, v1) in boxes_2d(out.seg, scene).items():
+        side = int(max(u1 - u0, v1 - v0) * 1.6)
+        cu, cv = (u0 + u1) // 2, (v0 + v1) // 2
+        crops[name] = out.rgb[
+            max(cv - side // 2, 0) : cv + side // 2, max(cu - side // 2, 0) : cu + side // 2
+        ]
+    return crops
+
+
+def test_compact_kettle_crop_scores_its_description_highest(compact) -> None:
+    crop = _kitchen_counter_crops()["kettle"]
     img = compact.encode_images(crop[None])[0]
     texts = [
         "electric kettle for boiling water",
@@ -123,6 +132,27 @@ def test_compact_kettle_crop_scores_its_description_highest(compact) -> None:
     ]
     scores = compact.encode_text(texts) @ img
     assert scores.argmax() == 0, dict(zip(texts, scores.round(3).tolist(), strict=True))
+
+
+def test_compact_relevancy_fires_for_the_crops_object_only(compact) -> None:
+    """LERF relevancy against the canonical negatives (what a query thresholds) is above 0.5 for the
+    crop's own name and below it for the kitchen's other names. The first weights (InfoNCE only) scored
+    every kitchen name above 0.5 on the kettle (e.g. "stain remover spray" 0.77, "red mug" 0.92)."""
+    from mapping.language.relevancy import relevancy
+    from sim.scene import REQUIRED_OBJECTS
+
+    names = REQUIRED_OBJECTS["kitchen"]
+    q = torch.from_numpy(compact.encode_text(names))
+    neg = torch.from_numpy(compact.encode_text(["object", "things", "stuff", "texture"]))
+    crops = _kitchen_counter_crops()
+    assert {"kettle", "coffee maker", "red mug", "toaster"} <= set(crops)
+    for obj, crop in crops.items():
+        img = torch.from_numpy(compact.encode_images(crop[None]))[0]
+        rel = {n: float(relevancy(img[None], q[i], neg)[0]) for i, n in enumerate(names)}
+        own = rel.pop(obj)
+        assert own > 0.5 and own > max(rel.values()) + 0.2, (obj, own, rel)
+        if obj == "kettle":
+            assert max(rel.values()) < 0.5, rel
 
 
 def test_resize_crops_sizes() -> None:

@@ -73,12 +73,15 @@ class QueryConfig:
 class Candidate:
     """A localized peak: point (3,) map frame (the peak Gaussian's mean), score (mean relevancy of its
     neighbourhood at the best scale), scale (metres), n_gaussians (Gaussians within
-    candidate_radius_m whose relevancy reaches found_threshold)."""
+    candidate_radius_m whose relevancy reaches found_threshold). source: "field" (this module) or
+    "crops" (:mod:`mapping.language.crop_evidence`: then views = the keyframes that support it)."""
 
     point: np.ndarray
     score: float
     scale: float
     n_gaussians: int
+    source: str = "field"
+    views: int = 0
 
 
 @dataclass
@@ -109,6 +112,8 @@ class QueryResult:
                     "score": c.score,
                     "scale": c.scale,
                     "n_gaussians": c.n_gaussians,
+                    "source": c.source,
+                    "views": c.views,
                 }
                 for c in self.candidates
             ],  # fmt: skip

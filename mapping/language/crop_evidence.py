@@ -1,0 +1,208 @@
+"""Multi-view crop evidence: localize a query straight from the keyframes' crop embeddings.
+
+The language field is trained to reproduce the crop pyramids' embeddings (LERF supervision); on a
+CPU it lags far behind the keyframes a mission adds (a few hundred steps over hundreds of keyframes,
+so a small object seen from close by in a new place is learnt minutes later). The pyramids
+themselves are ready within a second of each keyframe, so a query also reads them directly:
+
+- each crop of a keyframe's pyramid gets a 3D point: its centre pixel back-projected with the
+  keyframe's depth (median-filtered), kept in the camera frame so that later pose updates (BA)
+  apply when the query transforms it with the keyframe's current ``T_world_cam``;
+- a query scores every crop with LERF relevancy against the canonical negatives (their maxima are
+  cached per crop), keeps the crops above ``min_relevancy``, and greedily clusters them in 3D
+  (``radius_m``); a cluster's score is the mean of its ``min_views`` best keyframes' best crop
+  relevancies (keyframes missing count 0), so one view alone, however confident, scores at most
+  1 / ``min_views`` of a consistent multi-view detection, and its point is the relevancy-weighted
+  mean of its crops' points.
+
+:func:`with_crop_evidence` merges these candidates into the field's :class:`QueryResult`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+
+import cv2
+import numpy as np
+import torch
+
+from mapping.language.encoders.base import Encoder
+from mapping.language.pyramid import PyramidEmbeddings
+from mapping.language.query import Candidate, QueryResult
+from mapping.language.relevancy import relevancy_from_dots
+
+
+@dataclass(frozen=True)
+class EvidenceConfig:
+    """radius_m: crops within this of a cluster's seed support it; min_views: keyframes a detection
+    needs for its full score; min_relevancy: crops under this are not evidence; depth_median_px:
+    median filter (odd, px) of the depth before reading crop centres; max_candidates per query."""
+
+    radius_m: float = 0.3
+    min_views: int = 3
+    min_relevancy: float = 0.5
+    depth_median_px: int = 5
+    max_candidates: int = 5
+    max_crops: int = 4096  # best crops clustered per query
+
+    def __post_init__(self) -> None:
+        if self.radius_m <= 0 or self.min_views < 1 or self.max_candidates < 1 or self.max_crops < 1:
+            raise ValueError(f"invalid EvidenceConfig {self}")
+        if self.depth_median_px < 1 or self.depth_median_px % 2 == 0:
+            raise ValueError(
+                f"EvidenceConfig.depth_median_px must be odd and >= 1, got {self.depth_median_px}"
+            )
+
+
+@dataclass
+class _Keyframe:
+    emb: torch.Tensor  # (n, D) float16, unit rows
+    neg_max: torch.Tensor  # (n,) float32, max_i phi . c_i
+    points_cam: np.ndarray  # (n, 3) float32, camera frame
+    size_m: np.ndarray  # (n,) float32, crop side at its depth
+
+
+def crop_points(
+    pyr: PyramidEmbeddings, depth: np.ndarray, K: np.ndarray, median_px: int = 5
+) -> tuple[torch.Tensor, np.ndarray, np.ndarray]:
+    """Crops of ``pyr`` with valid depth at their centre: (embeddings (n, D) float32, points (n, 3)
+    float32 in the camera frame, crop side (n,) metres). depth (h, w) float32 metres (0 = none) and
+    K (3, 3) belong to the keyframe image; the pyramid may be of a larger image of the same view."""
+    h, w = depth.shape
+    d = cv2.medianBlur(np.ascontiguousarray(depth, np.float32), median_px) if median_px > 1 else depth
+    sx, sy = w / pyr.width, h / pyr.height
+    embs, pts, sizes = [], [], []
+    for lv, grid in zip(pyr.levels, pyr.grids, strict=True):
+        uu, vv = np.meshgrid((lv.centers_u + 0.5) * sx - 0.5, (lv.centers_v + 0.5) * sy - 0.5)
+        ui = np.clip(np.rint(uu).astype(int), 0, w - 1)
+        vi = np.clip(np.rint(vv).astype(int), 0, h - 1)
+        z = d[vi, ui]
+        inside = (uu >= 0) & (uu <= w - 1) & (vv >= 0) & (vv <= h - 1)
+        ok = (z > 0) & np.isfinite(z) & inside
+        if not ok.any():
+            continue
+        z = z[ok]
+        pts.append(np.stack([(uu[ok] - K[0, 2]) / K[0, 0] * z, (vv[ok] - K[1, 2]) / K[1, 1] * z, z], axis=1))
+        sizes.append(lv.kernel * sy / K[1, 1] * z)
+        embs.append(grid.reshape(*lv.shape, -1)[torch.from_numpy(ok)])
+    if not embs:
+        return torch.zeros(0, pyr.dim), np.zeros((0, 3), np.float32), np.zeros(0, np.float32)
+    return torch.cat(embs), np.concatenate(pts).astype(np.float32), np.concatenate(sizes).astype(np.float32)
+
+
+class CropEvidence:
+    """The crop embeddings and 3D points of every added keyframe; :meth:`candidates` answers queries."""
+
+    def __init__(self, encoder: Encoder, negatives: list[str], config: EvidenceConfig | None = None) -> None:
+        self.encoder = encoder
+        self.config = config or EvidenceConfig()
+        self.negatives = torch.from_numpy(np.asarray(encoder.encode_text(list(negatives)), np.float32))
+        self._kfs: dict[int, _Keyframe] = {}
+        self._texts: dict[str, torch.Tensor] = {}
+
+    def __len__(self) -> int:
+        return len(self._kfs)
+
+    def __contains__(self, kf_id: int) -> bool:
+        return kf_id in self._kfs
+
+    def add(self, kf_id: int, pyr: PyramidEmbeddings, depth: np.ndarray, K: np.ndarray) -> None:
+        """Index keyframe ``kf_id``'s crops (see :func:`crop_points`)."""
+        emb, pts, size = crop_points(pyr, depth, K, self.config.depth_median_px)
+        neg_max = (emb @ self.negatives.T).max(dim=1).values if len(emb) else torch.zeros(0)
+        self._kfs[kf_id] = _Keyframe(emb.to(torch.float16), neg_max.float(), pts, size)
+
+    def _text(self, text: str) -> torch.Tensor:
+        if text not in self._texts:
+            self._texts[text] = torch.from_numpy(np.asarray(self.encoder.encode_text([text])[0], np.float32))
+        return self._texts[text]
+
+    @torch.no_grad()
+    def candidates(self, text: str, poses: Mapping[int, np.ndarray]) -> list[Candidate]:
+        """Up to ``max_candidates`` clusters of crops matching ``text``, best first, as
+        :class:`Candidate` (source "crops"; scale = the median crop side, metres; views = supporting
+        keyframes). poses: kf id -> T_world_cam (4, 4), the keyframes' current poses (others are
+        skipped)."""
+        c = self.config
+        q = self._text(text)
+        rel, pts, size, kf = [], [], [], []
+        for kf_id, e in self._kfs.items():
+            T = poses.get(kf_id)
+            if T is None or len(e.emb) == 0:
+                continue
+            T = np.asarray(T, np.float64)
+            rel.append(relevancy_from_dots(e.emb.float() @ q, e.neg_max).numpy())
+            pts.append(e.points_cam @ T[:3, :3].T + T[:3, 3])
+            size.append(e.size_m)
+            kf.append(np.full(len(e.emb), len(kf)))
+        if not rel:
+            return []
+        rel_a, pts_a, size_a, kf_a = map(np.concatenate, (rel, pts, size, kf))
+        high = np.nonzero(rel_a >= c.min_relevancy)[0]
+        high = high[np.argsort(-rel_a[high], kind="stable")][: c.max_crops]
+        free = np.ones(len(high), bool)
+        hp = pts_a[high]
+        out: list[Candidate] = []
+        for i in range(len(high)):  # greedy: the best remaining crop seeds a cluster
+            if not free[i]:
+                continue
+            near = free & (np.linalg.norm(hp - hp[i], axis=1) <= c.radius_m)
+            free &= ~near
+            members = high[near]
+            w = rel_a[members].astype(np.float64)
+            point = (pts_a[members] * w[:, None]).sum(axis=0) / w.sum()
+            side = float(np.median(size_a[members]))
+            # Every keyframe with a crop of about that size looking at that place votes its best crop
+            # there: a true object is recognised in most views from close by, a chance match in few.
+            look = (np.linalg.norm(pts_a - point, axis=1) <= c.radius_m) & (size_a >= 0.5 * side) & (
+                size_a <= 2.0 * side
+            )
+            best = np.zeros(len(rel))
+            np.maximum.at(best, kf_a[look], rel_a[look])
+            seeing = np.unique(kf_a[look])
+            score = float(best[seeing].mean()) if len(seeing) else 0.0
+            agree = int((best[seeing] >= c.min_relevancy).sum())
+            score *= min(1.0, agree / c.min_views)
+            out.append(Candidate(point, score, side, 0, source="crops", views=agree))
+            if len(out) >= 3 * c.max_candidates:
+                break
+        out.sort(key=lambda cd: cd.score, reverse=True)
+        return out[: c.max_candidates]
+
+
+def index_keyframes(evidence: CropEvidence, pyramids, keyframes: Mapping) -> dict[int, np.ndarray]:
+    """Add to ``evidence`` every keyframe of ``keyframes`` (id -> object with ``depth_path`` (16-bit mm
+    png), ``K``, ``T_world_cam``, like :class:`mapping.splat.trainer.Keyframe`) whose crop pyramid
+    ``pyramids.get(id)`` is ready and that is not indexed yet; -> the keyframes' current poses
+    (id -> T_world_cam (4, 4))."""
+    for kf_id, kf in keyframes.items():
+        if kf_id in evidence:
+            continue
+        pyr = pyramids.get(kf_id)
+        if pyr is None:
+            continue
+        depth_mm = cv2.imread(str(kf.depth_path), cv2.IMREAD_UNCHANGED)
+        if depth_mm is None or depth_mm.dtype != np.uint16:
+            raise OSError(f"keyframe {kf_id}: unreadable depth image {kf.depth_path}")
+        evidence.add(kf_id, pyr, depth_mm.astype(np.float32) / 1000.0, np.asarray(kf.K, np.float64))
+    return {kf_id: np.asarray(kf.T_world_cam, np.float64) for kf_id, kf in keyframes.items()}
+
+
+def with_crop_evidence(result: QueryResult, evidence: list[Candidate], threshold: float) -> QueryResult:
+    """``result`` (the field's answer) with the crop-evidence candidates merged in: candidates sorted
+    by score, found and point from the best of either kind (the per-Gaussian relevancy stays the
+    field's)."""
+    cands = sorted([*result.candidates, *evidence], key=lambda cd: cd.score, reverse=True)
+    if not cands:
+        return result
+    best = cands[0]
+    found = best.score >= threshold
+    return replace(
+        result,
+        found=found,
+        point=np.asarray(best.point, np.float64) if found else None,
+        score=best.score,
+        scale=best.scale,
+        candidates=cands,
+    )

@@ -1,0 +1,161 @@
+"""mapping.language.crop_evidence: multi-view localization from the keyframes' crop embeddings."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import cv2
+import numpy as np
+import pytest
+
+from mapping.language.crop_evidence import CropEvidence, EvidenceConfig, index_keyframes, with_crop_evidence
+from mapping.language.pyramid import PyramidEmbeddings, pyramid_levels
+from mapping.language.query import Candidate, QueryResult
+
+H = W = 40
+K = np.array([[40.0, 0.0, 19.5], [0.0, 40.0, 19.5], [0.0, 0.0, 1.0]])
+DEPTH = 2.0
+MUG, NEG, OTHER = np.eye(4)[0], np.eye(4)[1], np.eye(4)[2]
+
+
+class FakeEncoder:
+    """Texts -> fixed directions: "mug", the negatives and anything else are orthogonal."""
+
+    name, dim = "fake", 4
+
+    def encode_text(self, texts: list[str]) -> np.ndarray:
+        table = {"mug": MUG, "object": NEG, "things": NEG}
+        return np.stack([table.get(t, OTHER) for t in texts]).astype(np.float32)
+
+    def encode_images(self, crops: np.ndarray) -> np.ndarray:
+        raise AssertionError("not used")
+
+
+def _pose(tx: float) -> np.ndarray:
+    T = np.eye(4)
+    T[0, 3] = tx
+    return T
+
+
+def _pyramid(mug_px: list[tuple[float, float]]) -> PyramidEmbeddings:
+    """Crops centred within 4 px of a pixel of ``mug_px`` embed as mostly "mug", others as background."""
+    levels = pyramid_levels(H, W, 2, 0.1, 0.3)
+    grids = []
+    for lv in levels:
+        uu, vv = np.meshgrid(lv.centers_u, lv.centers_v)
+        g = np.tile(NEG, (*lv.shape, 1)).astype(np.float32)
+        for u, v in mug_px:
+            hit = np.hypot(uu - u, vv - v) <= 4.0
+            g[hit] = (0.9 * MUG + 0.2 * NEG) / np.linalg.norm(0.9 * MUG + 0.2 * NEG)
+        grids.append(g)
+    return PyramidEmbeddings(H, W, levels, grids)
+
+
+def _pixel(point: np.ndarray, tx: float) -> tuple[float, float]:
+    x, y, z = point - np.array([tx, 0.0, 0.0])
+    return K[0, 2] + K[0, 0] * x / z, K[1, 2] + K[1, 1] * y / z
+
+
+MUG_AT = np.array([0.0, 0.0, DEPTH])
+
+
+def _evidence(n_views: int = 3, chance_at: np.ndarray | None = None) -> tuple[CropEvidence, dict]:
+    """``n_views`` keyframes (0.2 m apart) all seeing the mug at MUG_AT; with ``chance_at``, one more
+    keyframe also "sees a mug" there, which the others see as background."""
+    ev = CropEvidence(FakeEncoder(), ["object", "things"])
+    depth = np.full((H, W), DEPTH, np.float32)
+    poses = {}
+    for i in range(n_views):
+        tx = 0.2 * i
+        ev.add(i, _pyramid([_pixel(MUG_AT, tx)]), depth, K)
+        poses[i] = _pose(tx)
+    if chance_at is not None:
+        ev.add(99, _pyramid([_pixel(MUG_AT, 0.1), _pixel(chance_at, 0.1)]), depth, K)
+        poses[99] = _pose(0.1)
+    return ev, poses
+
+
+def test_a_multi_view_detection_is_localized_and_scores_high():
+    ev, poses = _evidence(3)
+    cands = ev.candidates("mug", poses)
+    assert cands and cands[0].source == "crops"
+    best = cands[0]
+    assert np.linalg.norm(best.point - MUG_AT) < 0.15, best.point
+    assert best.score > 0.9 and best.views == 3
+    assert 0.05 < best.scale < 0.5  # crop sides at 2 m: 4-12 px of 40 px focal length
+
+
+def test_one_view_alone_scores_a_fraction_of_a_consistent_detection():
+    ev, poses = _evidence(1)
+    one = ev.candidates("mug", poses)[0]
+    assert one.views == 1 and one.score == pytest.approx(ev.candidates("mug", poses)[0].score)
+    assert one.score < 0.5 * _evidence(3)[0].candidates("mug", _evidence(3)[1])[0].score
+
+
+def test_a_chance_match_that_other_views_contradict_loses_to_the_real_object():
+    chance = np.array([0.5, 0.0, DEPTH])  # the other keyframes see background there
+    ev, poses = _evidence(3, chance_at=chance)
+    cands = ev.candidates("mug", poses)
+    real = min(cands, key=lambda c: np.linalg.norm(c.point - MUG_AT))
+    fake = min(cands, key=lambda c: np.linalg.norm(c.point - chance))
+    assert np.linalg.norm(fake.point - chance) < 0.15
+    assert cands[0] is real and fake.score < 0.4 < real.score
+
+
+def test_an_unrelated_query_has_no_candidate_and_poses_apply_at_query_time():
+    ev, poses = _evidence(3)
+    assert ev.candidates("volleyball", poses) == []
+    moved = {i: _pose(1.0) @ T for i, T in poses.items()}  # e.g. after bundle adjustment
+    p = ev.candidates("mug", moved)[0].point
+    assert np.linalg.norm(p - (MUG_AT + [1.0, 0.0, 0.0])) < 0.15
+    assert ev.candidates("mug", {}) == []  # keyframes without a pose are skipped
+
+
+def test_crops_without_depth_are_dropped():
+    ev = CropEvidence(FakeEncoder(), ["object"])
+    ev.add(0, _pyramid([_pixel(MUG_AT, 0.0)]), np.zeros((H, W), np.float32), K)
+    assert len(ev) == 1 and ev.candidates("mug", {0: np.eye(4)}) == []
+
+
+def test_merge_takes_the_best_of_field_and_crops():
+    field = QueryResult(
+        "mug",
+        False,
+        None,
+        0.3,
+        0.2,
+        [Candidate(np.array([5.0, 0.0, 0.0]), 0.3, 0.2, 3)],
+        np.zeros(4, np.float32),
+    )
+    crops = [Candidate(MUG_AT, 0.8, 0.2, 0, source="crops", views=4)]
+    out = with_crop_evidence(field, crops, threshold=0.55)
+    assert out.found and np.allclose(out.point, MUG_AT) and out.score == 0.8
+    assert [c.source for c in out.candidates] == ["crops", "field"]
+    assert out.relevancy is field.relevancy  # the per-Gaussian relevancy stays the field's
+    weak = with_crop_evidence(field, [Candidate(MUG_AT, 0.2, 0.2, 0, source="crops", views=1)], 0.55)
+    assert not weak.found and weak.point is None and weak.score == 0.3
+    assert with_crop_evidence(field, [], 0.55) == field
+
+
+def test_index_keyframes_reads_depth_pngs_and_skips_keyframes_without_pyramid(tmp_path):
+    depth_png = tmp_path / "0.depth.png"
+    cv2.imwrite(str(depth_png), np.full((H, W), int(DEPTH * 1000), np.uint16))
+    bad_png = tmp_path / "1.depth.png"
+    cv2.imwrite(str(bad_png), np.zeros((H, W), np.uint8))  # 8-bit: not a depth image
+    kfs = {
+        0: SimpleNamespace(depth_path=depth_png, K=K, T_world_cam=_pose(0.0)),
+        1: SimpleNamespace(depth_path=bad_png, K=K, T_world_cam=_pose(0.2)),
+    }
+    pyr = _pyramid([_pixel(MUG_AT, 0.0)])
+    ev = CropEvidence(FakeEncoder(), ["object"])
+    poses = index_keyframes(ev, SimpleNamespace(get=lambda i: pyr if i == 0 else None), kfs)
+    assert 0 in ev and 1 not in ev and set(poses) == {0, 1}
+    with pytest.raises(OSError, match="keyframe 1"):
+        index_keyframes(ev, SimpleNamespace(get=lambda i: pyr), kfs)
+
+
+def test_config_is_validated():
+    with pytest.raises(ValueError, match="depth_median_px"):
+        EvidenceConfig(depth_median_px=4)
+    with pytest.raises(ValueError):
+        EvidenceConfig(radius_m=0.0)
