@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hardware.config import RobotConfig
+from mapping.language.crop_evidence import CropEvidence, index_keyframes, with_crop_evidence
 from mapping.metrics import Alignment, ate
 from skills.cli import EXIT_OK, UsageError, print_json
 
@@ -98,9 +99,27 @@ def project(point_world: np.ndarray, T_world_cam: np.ndarray, K: np.ndarray) -> 
 
 
 def evaluate_recall(
-    cfg: RobotConfig, scene_name: str, lmap: LanguageMap, align: Alignment, s: RecallSettings, log: Log | None
+    cfg: RobotConfig,
+    scene_name: str,
+    lmap: LanguageMap,
+    align: Alignment,
+    s: RecallSettings,
+    log: Log | None,
+    evidence: tuple[CropEvidence, dict] | None = None,
 ) -> dict:
-    """Run the protocol of the module docstring on ``lmap`` (map frame; ``align`` maps it to the world)."""
+    """Run the protocol of the module docstring on ``lmap`` (map frame; ``align`` maps it to the world),
+    each answer merged with the crop ``evidence`` (index, keyframe poses) when given, as the skill's
+    world model does."""
+
+    def query(name: str):
+        res = lmap.query(name)
+        if evidence is None:
+            return res
+        t0 = time.perf_counter()
+        res = with_crop_evidence(res, evidence[0].candidates(name, evidence[1]), cfg.language.found_threshold)
+        res.latency_ms += (time.perf_counter() - t0) * 1000.0
+        return res
+
     from sim.scene import REQUIRED_OBJECTS, load_scene
     from sim.world import SimWorld
 
@@ -112,13 +131,14 @@ def evaluate_recall(
     queries, latencies = [], []
     with SimWorld(scene, cfg) as world:
         for name in names:
-            res = lmap.query(name)
+            res = query(name)
             latencies.append(res.latency_ms)
             best = res.candidates[0]
             p_world = align.apply(best.point[None])[0]
             view = random_view(world, scene, name, cfg, rng, s)
             entry = {
                 "query": name, "object": name, "found": res.found, "score": res.score, "scale": res.scale,
+                "source": best.source,
                 "point_world": p_world.tolist(), "latency_ms": res.latency_ms,
             }  # fmt: skip
             if view is None:
@@ -133,9 +153,10 @@ def evaluate_recall(
                 log(f"{name!r}: success {entry['success']} found {res.found} score {res.score:.3f}")
     absent = []
     for name in absent_objects(scene.name, [o.name for o in scene.objects], s.n_absent, rng):
-        res = lmap.query(name)
+        res = query(name)
         latencies.append(res.latency_ms)
-        absent.append({"query": name, "found": res.found, "score": res.score})
+        source = res.candidates[0].source if res.candidates else None
+        absent.append({"query": name, "found": res.found, "score": res.score, "source": source})
     return {
         "scene": scene.name,
         "successes": sum(q["success"] for q in queries),
@@ -147,6 +168,7 @@ def evaluate_recall(
         "absent": absent,
         "query_latency_ms": {"median": float(np.median(latencies)), "max": float(np.max(latencies))},
         "n_gaussians": len(lmap),
+        "crop_evidence": evidence is not None,
         "cache_energy": lmap.cache_energy,
     }
 
@@ -172,10 +194,11 @@ def build_map(
     train_s: float,
     save_to: Path | None,
     log: Callable[[str], None] = lambda line: None,
-) -> tuple[LanguageMap, Alignment, dict]:
+) -> tuple[LanguageMap, Alignment, dict, tuple[CropEvidence, dict]]:
     """Map ``records`` (robot records with :class:`~sim.frame_source.CaptureTruth` interleaved, from a
     live traversal or a recording) with language on, train ``train_s`` more, align the map to the
-    truth; optionally save it with the alignment. Progress goes to ``log``."""
+    truth; optionally save it with the alignment; also index the keyframes' crop evidence (with their
+    poses). Progress goes to ``log``."""
     from hardware.bag import TorsoReading
     from hardware.interfaces import Odometry, RigFrames
     from mapping.language.query import LanguageMap
@@ -244,8 +267,10 @@ def build_map(
             **train_rates,
         }  # fmt: skip
         lmap = LanguageMap(mapper.gaussians(), lang.field, lang.encoder, cfg.language)
+        evidence = CropEvidence(lang.encoder, list(cfg.language.negatives))
+        poses = index_keyframes(evidence, lang.pyramid, dict(mapper.trainer.store.keyframes))
         lang.stop()
-    return lmap, align, info
+    return lmap, align, info, (evidence, poses)
 
 
 def register_recall(esub: argparse._SubParsersAction) -> None:
@@ -273,6 +298,11 @@ def register_recall(esub: argparse._SubParsersAction) -> None:
     p.add_argument("--capture-hz", type=float, default=5.0, help="camera capture rate (default 5)")
     p.add_argument("--downscale", type=int, default=2, help="render at native / N (default 2)")
     p.add_argument("--seed", type=int, default=0, help="view and absent-object sampling seed")
+    p.add_argument(
+        "--field-only",
+        action="store_true",
+        help="answer from the language field alone (default: merged with the keyframes' crop evidence)",
+    )
     p.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
     p.set_defaults(func=run_recall)
 
@@ -295,12 +325,14 @@ def run_recall(args: argparse.Namespace) -> int:
 
     if args.map is not None:
         from mapping.language.encoders import load_encoder
-        from mapping.language.persistence import load_language_map
+        from mapping.language.persistence import load_crop_evidence, load_language_map
 
         if not args.map.is_dir():
             raise UsageError(f"--map {args.map} is not a folder")
         align = load_alignment(args.map)
-        lmap = load_language_map(args.map, cfg.language, load_encoder(cfg.language))
+        encoder = load_encoder(cfg.language)
+        lmap = load_language_map(args.map, cfg.language, encoder)
+        evidence = load_crop_evidence(args.map, cfg.language, encoder)
         info = {"map": str(args.map)}
     else:
         if args.recording is not None:
@@ -319,10 +351,12 @@ def run_recall(args: argparse.Namespace) -> int:
                 cfg, scene=args.scene, traversal=args.traversal, capture_hz=args.capture_hz,
                 downscale=args.downscale, max_duration_s=args.max_duration, with_truth=True, log=log,
             )  # fmt: skip
-        lmap, align, info = build_map(
+        lmap, align, info, evidence = build_map(
             cfg, records, train_s=args.train_seconds, save_to=args.save_map, log=log
         )
-    result = evaluate_recall(cfg, args.scene, lmap, align, RecallSettings(seed=args.seed), log)
+    settings = RecallSettings(seed=args.seed)
+    evidence = None if args.field_only else evidence
+    result = evaluate_recall(cfg, args.scene, lmap, align, settings, log, evidence)
     result["mapping"] = info
     if args.json:
         print_json(result)

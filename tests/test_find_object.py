@@ -168,8 +168,9 @@ def test_visits_viewpoints_when_no_frontier_is_left_and_the_object_needs_a_close
     assert all(math.dist(p, q) >= 2.0 - 0.05 for i, p in enumerate(spots) for q in spots[:i])
 
 
-def test_takes_a_closer_look_at_a_promising_candidate_first(cfg):
-    # Recognised only from within 2 m; from afar the map has it as a sub-threshold candidate (0.35).
+@pytest.mark.parametrize("candidate_score", [0.35, 0.1])
+def test_a_promising_candidate_gets_a_closer_look_first_a_weak_one_does_not(cfg, candidate_score):
+    # Recognised only from within 2 m; from afar the map has it as a sub-threshold candidate.
     def near(w):
         return math.dist(w.base.pose[:2], OBJECT[:2]) < 2.0
 
@@ -178,34 +179,19 @@ def test_takes_a_closer_look_at_a_promising_candidate_first(cfg):
         start=(-2.5, -2.5, 0.0),
         visible=near,
         settings=ONE_TURN,
-        score_missing=0.35,
+        score_missing=candidate_score,
         missing_candidate=True,
     )
     r = s.run(timeout_s=120.0)
     assert r.error_code is ErrorCode.NONE, r.message
     stops = [e.message for e in s.events if e.message.startswith("exploring")]
+    if candidate_score < ONE_TURN.lookout_score:  # under lookout_score: coverage viewpoints instead
+        assert stops and not any("closer look" in m for m in stops), set(stops)
+        assert any("exploring viewpoint" in m for m in stops)
+        return
     assert stops and all("closer look at a candidate (score 0.35)" in m for m in stops), set(stops)
     xy = [float(v) for v in re.findall(r"-?\d+\.\d+", stops[0])[-2:]]
     assert math.dist(xy, OBJECT[:2]) == pytest.approx(ONE_TURN.lookout_m, abs=0.35)
-
-
-def test_a_weak_candidate_is_not_worth_a_closer_look(cfg):
-    # Same, but the candidate scores under lookout_score: coverage viewpoints instead.
-    def near(w):
-        return math.dist(w.base.pose[:2], OBJECT[:2]) < 2.0
-
-    s = Setup(
-        cfg,
-        start=(-2.5, -2.5, 0.0),
-        visible=near,
-        settings=ONE_TURN,
-        score_missing=0.1,
-        missing_candidate=True,
-    )
-    r = s.run(timeout_s=120.0)
-    assert r.error_code is ErrorCode.NONE, r.message
-    assert not any("closer look" in e.message for e in s.events)
-    assert any("exploring viewpoint" in e.message for e in s.events)
 
 
 def test_explores_a_frontier_when_the_scan_does_not_find_it(cfg):
@@ -585,46 +571,33 @@ def test_waits_for_the_language_field_to_train_before_answering(cfg):
     assert any("training the language field" in e.message for e in s.events)
 
 
-def test_not_found_after_the_training_wait_when_the_field_never_finds_it(cfg):
+@pytest.mark.parametrize(
+    "train_wait_s, give_up_steps",
+    [(1.0, 150), (20.0, 50)],  # the wait runs out first / give_up_steps (when exploring) comes first
+)
+def test_not_found_after_the_training_wait_when_the_field_never_finds_it(cfg, train_wait_s, give_up_steps):
     settings = FindObjectSettings(
         scan_omega=3.0,
         torso_timeout_s=3.0,
         grid_wait_s=2.0,
         language_steps_per_scan=10**6,
-        train_wait_s=1.0,
+        train_wait_s=train_wait_s,
         requery_s=0.2,
-        max_frontiers=0,
+        give_up_steps=give_up_steps,
+        max_frontiers=0,  # nothing to explore: NOT_FOUND right after the wait
     )
     s = Setup(cfg, settings=settings)
     s.world = TrainingWorld(cfg, s.base, s.torso, s.room, object_point=None)
     s.skill = FindObjectSkill(cfg, s.base, s.torso, FakeRig(cfg), s.world, settings)
     t0 = time.monotonic()
-    r = s.run()
-    assert r.error_code is ErrorCode.NOT_FOUND
-    assert time.monotonic() - t0 >= 1.0  # it did wait for training
-    assert s.world.duties[-1] is None
-
-
-def test_stops_waiting_for_the_field_after_give_up_steps_when_it_may_explore(cfg):
-    # After give_up_steps the skill moves on (here: no stops left) instead of waiting train_wait_s.
-    settings = FindObjectSettings(
-        scan_omega=3.0,
-        torso_timeout_s=3.0,
-        grid_wait_s=2.0,
-        language_steps_per_scan=10**6,
-        train_wait_s=20.0,
-        requery_s=0.2,
-        give_up_steps=50,
-        max_frontiers=0,
-    )
-    s = Setup(cfg, settings=settings)
-    s.world = TrainingWorld(cfg, s.base, s.torso, s.room, object_point=None, score_missing=0.1)
-    s.skill = FindObjectSkill(cfg, s.base, s.torso, FakeRig(cfg), s.world, settings)
-    t0 = time.monotonic()
     r = s.run(explore_if_not_found=True)
+    elapsed = time.monotonic() - t0
     assert r.error_code is ErrorCode.NOT_FOUND, r.message
-    assert time.monotonic() - t0 < 10.0  # gave up long before train_wait_s
-    assert s.world.language_steps() >= 50 and s.world.duties[-1] is None
+    assert s.world.duties[-1] is None
+    if train_wait_s < 2.0:
+        assert elapsed >= train_wait_s  # it did wait for training
+    else:  # gave up after give_up_steps (100 steps/s), long before train_wait_s
+        assert s.world.language_steps() >= give_up_steps and elapsed < 10.0
 
 
 def test_the_blind_ring_around_the_robot_is_plannable_but_obstacles_stay_blocked():

@@ -12,7 +12,13 @@ from language_standin import PALETTE, StandInEncoder
 
 from hardware.config import load_robot_config
 from mapping.language.field import FieldConfig, HashGridConfig
-from mapping.language.persistence import has_field, load_field, load_language_trainer, save_language
+from mapping.language.persistence import (
+    has_field,
+    load_crop_evidence,
+    load_field,
+    load_language_trainer,
+    save_language,
+)
 from mapping.language.query import LanguageMap
 from mapping.language.trainer import LanguageTrainer, LanguageTrainerConfig
 from mapping.map_io import save_map
@@ -138,6 +144,19 @@ def test_field_saved_with_the_map_round_trips(trained, tmp_path):
 
     with pytest.raises(ValueError, match="trained for encoder"):
         load_field(path, Other())
+
+
+def test_crop_evidence_of_a_saved_map_localizes_each_cluster(trained, tmp_path):
+    splat, lt, enc, lang, _ = trained
+    path = save_map(splat, tmp_path / "map", extra_writers=[partial(save_language, lt)])
+    evidence, poses = load_crop_evidence(path, lang, enc)
+    assert len(evidence) == len(splat.store.keyframes) and set(poses) == set(splat.store.keyframes)
+    for colour, centre in CENTRES.items():
+        cands = evidence.candidates(colour, poses)
+        assert cands and cands[0].source == "crops" and cands[0].score >= lang.found_threshold, colour
+        assert np.linalg.norm(cands[0].point - np.asarray(centre)) < 0.5, (colour, cands[0].point)
+    top = evidence.candidates("purple", poses)
+    assert not top or top[0].score < lang.found_threshold
 
 
 def test_co_trainer_hook_runs_in_the_background_loop(tmp_path):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 
 import cv2
@@ -35,6 +36,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--size", type=int, nargs=2, metavar=("W", "H"),
         help="heatmap size (default: the camera's native size / mapping.image_downscale)",
     )  # fmt: skip
+    p.add_argument(
+        "--field-only",
+        action="store_true",
+        help="answer from the language field alone (default: merged with the keyframes' crop evidence)",
+    )
     p.add_argument("--robot-yaml", default=str(DEFAULT_ROBOT_YAML), help="robot description to use")
     p.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
     p.set_defaults(func=run_query)
@@ -51,8 +57,9 @@ def _camera_pose(path: Path) -> np.ndarray:
 
 
 def run_query(args: argparse.Namespace) -> int:
+    from mapping.language.crop_evidence import with_crop_evidence
     from mapping.language.encoders import load_encoder
-    from mapping.language.persistence import has_field, load_language_map
+    from mapping.language.persistence import has_field, load_crop_evidence, load_language_map
 
     if not args.text.strip():
         raise UsageError("the query text is empty")
@@ -67,8 +74,16 @@ def run_query(args: argparse.Namespace) -> int:
     cfg = load_robot_config(args.robot_yaml)
     cam = cfg.camera(args.camera or cfg.mapping.tracking_camera)  # KeyError lists the cameras
     T = _camera_pose(args.camera_pose) if args.camera_pose is not None else None
-    lmap = load_language_map(args.map, cfg.language, load_encoder(cfg.language))
+    encoder = load_encoder(cfg.language)
+    lmap = load_language_map(args.map, cfg.language, encoder)
     result = lmap.query(args.text, top_k=args.top_k)
+    if not args.field_only:
+        evidence, poses = load_crop_evidence(args.map, cfg.language, encoder)  # loading, not the query
+        t0 = time.perf_counter()
+        extra = evidence.candidates(args.text, poses)
+        latency = result.latency_ms + (time.perf_counter() - t0) * 1000.0
+        result = with_crop_evidence(result, extra, cfg.language.found_threshold)
+        result.latency_ms, result.candidates = latency, result.candidates[: args.top_k]
     out = result.to_json()
     if T is not None:
         w, h = args.size or (

@@ -155,8 +155,10 @@ class CropEvidence:
             side = float(np.median(size_a[members]))
             # Every keyframe with a crop of about that size looking at that place votes its best crop
             # there: a true object is recognised in most views from close by, a chance match in few.
-            look = (np.linalg.norm(pts_a - point, axis=1) <= c.radius_m) & (size_a >= 0.5 * side) & (
-                size_a <= 2.0 * side
+            look = (
+                (np.linalg.norm(pts_a - point, axis=1) <= c.radius_m)
+                & (size_a >= 0.5 * side)
+                & (size_a <= 2.0 * side)
             )
             best = np.zeros(len(rel))
             np.maximum.at(best, kf_a[look], rel_a[look])

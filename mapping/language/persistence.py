@@ -19,11 +19,14 @@ import shutil
 import tempfile
 from pathlib import Path
 
+import numpy as np
 from safetensors import safe_open
 from safetensors.torch import save_file
 
+from mapping.language.crop_evidence import CropEvidence, index_keyframes
 from mapping.language.encoders.base import Encoder
 from mapping.language.field import FieldConfig, LanguageField
+from mapping.language.pyramid import PyramidEmbeddings
 from mapping.language.query import LanguageMap, QueryConfig
 from mapping.language.trainer import LanguageTrainer
 from mapping.map_io import load_map
@@ -101,3 +104,36 @@ def load_language_map(
         snapshot = load_map(map_folder, work).model.snapshot()
     fld, _ = load_field(map_folder, encoder)
     return LanguageMap(snapshot, fld, encoder, lang, config)
+
+
+class _SavedPyramids:
+    """``get(id)``: a saved keyframe's crop pyramid (``<map>/language/crops/<id>.safetensors``) or None."""
+
+    def __init__(self, folder: Path, crop_pyramid) -> None:
+        self.folder, self.cp = folder, crop_pyramid
+
+    def get(self, kf_id: int) -> PyramidEmbeddings | None:
+        path = self.folder / f"{kf_id:06d}.safetensors"
+        if not path.is_file():
+            return None
+        return PyramidEmbeddings.load(path, self.cp.n_scales, self.cp.min_scale, self.cp.max_scale)
+
+
+class _SavedKeyframe:
+    def __init__(self, folder: Path, e: dict) -> None:
+        self.depth_path = folder / e["depth"]
+        self.K = np.array(e["K"], np.float64)
+        self.T_world_cam = np.array(e["T_world_cam"], np.float64)
+
+
+def load_crop_evidence(
+    map_folder: Path | str, lang, encoder: Encoder
+) -> tuple[CropEvidence, dict[int, np.ndarray]]:
+    """The crop evidence of a saved map (its keyframes' saved pyramids and depth images) and the
+    keyframe poses (id -> T_world_cam): :func:`mapping.language.crop_evidence.with_crop_evidence`."""
+    folder = Path(map_folder)
+    entries = json.loads((folder / "keyframes.json").read_text())["keyframes"]
+    keyframes = {int(e["id"]): _SavedKeyframe(folder, e) for e in entries}
+    evidence = CropEvidence(encoder, list(lang.negatives))
+    poses = index_keyframes(evidence, _SavedPyramids(folder / FOLDER / "crops", lang.crop_pyramid), keyframes)
+    return evidence, poses
