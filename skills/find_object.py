@@ -158,6 +158,8 @@ class FindObjectSettings:
     taken this many steps: a closer look at a candidate (the crop evidence finds one within seconds)
     or another stop pays more than waiting for the field to learn a far, small object.
     max_replans: replans after BLOCKED per approach.
+    approach_attempts: standoff goals tried per approach when the one chosen becomes occupied or
+    unreachable on the way (the map near the object improves as the robot comes closer).
     grid_wait_s: how long to wait for the world model's first pose (first tracked frame) at the start.
     verify_frames: fresh captures to integrate after the torso moved, before verifying.
     verify_depth_tolerance_m: how far in front of the object an observed depth may be before the
@@ -182,6 +184,7 @@ class FindObjectSettings:
     lookout_m: float = 1.5
     give_up_steps: int = 150
     max_replans: int = 4
+    approach_attempts: int = 3
     plan_time_limit_s: float = 1.0
     torso_tolerance_m: float = 0.01
     torso_timeout_s: float = 15.0
@@ -665,19 +668,33 @@ class _Run:
 
     # -- plan / navigate -------------------------------------------------------------------------
     def _approach(self, point: np.ndarray) -> None:
-        self.enter("plan", f"planning to {self.goal.query!r}")
-        raw, inflated = self.world.occupancy(fresh=True)
-        x, y, _ = self.pose()
-        goal = standoff_goal(inflated, raw, point, np.array([x, y]), self.nav_cfg)
-        if goal is None:
-            lo, hi = self.nav_cfg.standoff_m
-            raise _Stop(
-                ErrorCode.GOAL_OCCUPIED,
-                f"no free pose with line of sight {lo:.2f}-{hi:.2f} m from the object at "
-                f"{np.round(point, 2).tolist()}",
-            )
-        self.result_goal = (float(goal[0]), float(goal[1]), float(goal[2]))
-        self._drive(self.result_goal, explore=False)
+        """Plan to a standoff pose of ``point`` and drive there. Driving closer maps the goal's
+        surroundings better: when the goal turns out occupied or unreachable on the way, the object is
+        queried again and another standoff is chosen on the fresh grid (``approach_attempts`` in all)."""
+        for attempt in range(self.s.approach_attempts):
+            self.enter("plan", f"planning to {self.goal.query!r}")
+            raw, inflated = self.world.occupancy(fresh=True)
+            x, y, _ = self.pose()
+            goal = standoff_goal(inflated, raw, point, np.array([x, y]), self.nav_cfg)
+            if goal is None:
+                lo, hi = self.nav_cfg.standoff_m
+                raise _Stop(
+                    ErrorCode.GOAL_OCCUPIED,
+                    f"no free pose with line of sight {lo:.2f}-{hi:.2f} m from the object at "
+                    f"{np.round(point, 2).tolist()}",
+                )
+            self.result_goal = (float(goal[0]), float(goal[1]), float(goal[2]))
+            try:
+                self._drive(self.result_goal, explore=False)
+                return
+            except _Stop as stop:
+                if stop.code not in _PLAN_CODES or attempt == self.s.approach_attempts - 1:
+                    raise
+                self.enter("plan", f"{stop.message}: choosing another standoff")
+            newer = self._localize(final=False)
+            if newer is not None:
+                point = newer
+                self.result_point = point
 
     def _drive(self, goal: Pose2D, *, explore: bool) -> bool:
         """Drive to ``goal``; exploring, a goal that cannot be planned to returns False instead of

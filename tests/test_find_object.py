@@ -339,6 +339,28 @@ def test_replans_when_a_new_obstacle_blocks_the_path(cfg):
     assert any("replan" in e.message for e in s.events)
 
 
+def test_a_standoff_goal_found_occupied_on_the_way_is_replaced(cfg):
+    # Coming closer reveals an obstacle on the chosen standoff pose: the skill picks another one.
+    s = Setup(cfg)
+    blocked: list[tuple[float, float]] = []
+
+    def occupy_goal(pose):
+        if blocked or math.hypot(pose[0] - START[0], pose[1] - START[1]) < 0.3:
+            return
+        goals = [e.message for e in s.events if e.phase == "navigate" and "driving to" in e.message]
+        if goals:
+            gx, gy = (float(v) for v in re.findall(r"-?\d+\.\d+", goals[-1].split("driving to")[1])[:2])
+            s.room.add_box((gx - 0.1, gy - 0.1, gx + 0.1, gy + 0.1))
+            blocked.append((gx, gy))
+
+    s.world.on_pose = occupy_goal
+    r = s.run()
+    assert blocked, "the goal was never occupied"
+    assert r.error_code is ErrorCode.NONE, r.message
+    assert any("choosing another standoff" in e.message for e in s.events)
+    assert math.dist(r.goal_pose[:2], blocked[0]) > 0.2
+
+
 # -- pure helpers ----------------------------------------------------------------------------------
 
 

@@ -150,7 +150,8 @@ class CropEvidence:
             near = free & (np.linalg.norm(hp - hp[i], axis=1) <= c.radius_m)
             free &= ~near
             members = high[near]
-            w = rel_a[members].astype(np.float64)
+            # Smaller crops place the object more precisely (their centres are a stride apart).
+            w = rel_a[members].astype(np.float64) / size_a[members].astype(np.float64) ** 2
             point = (pts_a[members] * w[:, None]).sum(axis=0) / w.sum()
             side = float(np.median(size_a[members]))
             # Every keyframe with a crop of about that size looking at that place votes its best crop
