@@ -139,6 +139,7 @@ class CropEvidence:
         if not rel:
             return []
         rel_a, pts_a, size_a, kf_a = map(np.concatenate, (rel, pts, size, kf))
+        xs = np.ascontiguousarray(pts_a[:, 0])
         high = np.nonzero(rel_a >= c.min_relevancy)[0]
         high = high[np.argsort(-rel_a[high], kind="stable")][: c.max_crops]
         free = np.ones(len(high), bool)
@@ -156,11 +157,11 @@ class CropEvidence:
             side = float(np.median(size_a[members]))
             # Every keyframe with a crop of about that size looking at that place votes its best crop
             # there: a true object is recognised in most views from close by, a chance match in few.
-            look = (
-                (np.linalg.norm(pts_a - point, axis=1) <= c.radius_m)
-                & (size_a >= 0.5 * side)
-                & (size_a <= 2.0 * side)
-            )
+            # One cheap column test first: a full distance over every crop per cluster cost 4x more.
+            slab = np.nonzero(np.abs(xs - point[0]) <= c.radius_m)[0]
+            near_pt = np.linalg.norm(pts_a[slab] - point, axis=1) <= c.radius_m
+            sized = (size_a[slab] >= 0.5 * side) & (size_a[slab] <= 2.0 * side)
+            look = slab[near_pt & sized]
             best = np.zeros(len(rel))
             np.maximum.at(best, kf_a[look], rel_a[look])
             seeing = np.unique(kf_a[look])
