@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 from functools import partial
 
@@ -79,6 +80,9 @@ def small_field() -> FieldConfig:
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
+    # The field's MLP is initialised from torch's global RNG: seed it, or the result depends on which
+    # tests ran before in the same process.
+    torch.manual_seed(int(os.environ.get("LEGS_TEST_SEED", "0")))
     tmp = tmp_path_factory.mktemp("lang")
     splat = coloured_scene(tmp)
     enc = StandInEncoder()
