@@ -93,6 +93,7 @@ def test_mission_found_and_not_found_through_the_action(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(2400)  # two missions of up to 900 s each (the suite's default is 300 s)
 def test_mission_in_simulation(tmp_path):
     """The whole system: sim robot process, mapper process with online mapping and the language field."""
     with domain_id() as domain:
