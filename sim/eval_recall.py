@@ -115,10 +115,7 @@ def evaluate_recall(
         res = lmap.query(name)
         if evidence is None:
             return res
-        t0 = time.perf_counter()
-        res = with_crop_evidence(res, evidence[0].candidates(name, evidence[1]), cfg.language.found_threshold)
-        res.latency_ms += (time.perf_counter() - t0) * 1000.0
-        return res
+        return with_crop_evidence(res, *evidence, cfg.language.found_threshold)
 
     from sim.scene import REQUIRED_OBJECTS, load_scene
     from sim.world import SimWorld

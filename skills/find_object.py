@@ -496,17 +496,16 @@ class _Run:
         except _Stop as stop:  # the time ran out while searching: the answer is "not found"
             if stop.code is not ErrorCode.TIMEOUT:
                 raise
-            best = "none" if self.best_score is None else f"{self.best_score:.2f}"
-            raise _Stop(
-                ErrorCode.NOT_FOUND,
-                f"{self.goal.query!r} not found before the time limit ({stops} exploration stops; best "
-                f"relevancy {best} < threshold {self.cfg.language.found_threshold})",
-            ) from None
+            raise self._not_found(f"before the time limit ({stops} exploration stops)") from None
+        raise self._not_found(f"after {stops} exploration stops")
+
+    def _not_found(self, when: str) -> _Stop:
+        """The NOT_FOUND stop, saying ``when`` and the best relevancy seen against the threshold."""
         best = "none" if self.best_score is None else f"{self.best_score:.2f}"
-        raise _Stop(
+        return _Stop(
             ErrorCode.NOT_FOUND,
-            f"{self.goal.query!r} not found (best relevancy {best} < threshold "
-            f"{self.cfg.language.found_threshold})",
+            f"{self.goal.query!r} not found {when}: best relevancy {best} < threshold "
+            f"{self.cfg.language.found_threshold}",
         )
 
     def _scan(self, heights: tuple[float | None, ...]) -> None:
@@ -569,11 +568,7 @@ class _Run:
             self.emit()
             return np.asarray(q.point, float)
         if final:
-            raise _Stop(
-                ErrorCode.NOT_FOUND,
-                f"{self.goal.query!r} not found (best relevancy {q.score:.2f} < threshold "
-                f"{self.cfg.language.found_threshold})",
-            )
+            raise self._not_found("in the map")
         return None
 
     def _next_lookout(self, inflated: OccupancyGrid) -> tuple[np.ndarray, np.ndarray, float] | None:

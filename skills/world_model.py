@@ -391,7 +391,6 @@ class WorldModel:
         """Localize ``text`` in the map: the field's answer (:meth:`mapping.language.query.LanguageMap.query`;
         nothing before the field has trained) merged with the keyframes' crop evidence
         (:mod:`mapping.language.crop_evidence`, when ``settings.crop_evidence``)."""
-        t0 = time.perf_counter()
         lmap = self.language_map()
         if lmap is None:
             res = QueryResult(text, False, None, 0.0, 0.0, [], np.zeros(0, np.float32), 0.0)
@@ -403,10 +402,7 @@ class WorldModel:
             poses = index_keyframes(
                 self._evidence, self.language.pyramid, dict(self.mapper.trainer.store.keyframes)
             )
-            extra = self._evidence.candidates(text, poses)
-        res = with_crop_evidence(res, extra, self.cfg.language.found_threshold)
-        res.latency_ms = (time.perf_counter() - t0) * 1000.0
-        return res
+            return with_crop_evidence(res, self._evidence, poses, self.cfg.language.found_threshold)
 
     def heatmap(
         self, text: str, T_world_cam: np.ndarray, K: np.ndarray, width: int, height: int

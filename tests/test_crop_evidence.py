@@ -127,14 +127,19 @@ def test_merge_takes_the_best_of_field_and_crops():
         [Candidate(np.array([5.0, 0.0, 0.0]), 0.3, 0.2, 3)],
         np.zeros(4, np.float32),
     )
-    crops = [Candidate(MUG_AT, 0.8, 0.2, 0, source="crops", views=4)]
-    out = with_crop_evidence(field, crops, threshold=0.55)
+
+    def evidence(*cands: Candidate) -> SimpleNamespace:  # an index answering "mug" with cands
+        return SimpleNamespace(candidates=lambda text, poses: list(cands) if text == "mug" else [])
+
+    out = with_crop_evidence(field, evidence(Candidate(MUG_AT, 0.8, 0.2, 0, "crops", 4)), {}, 0.55)
     assert out.found and np.allclose(out.point, MUG_AT) and out.score == 0.8
     assert [c.source for c in out.candidates] == ["crops", "field"]
     assert out.relevancy is field.relevancy  # the per-Gaussian relevancy stays the field's
-    weak = with_crop_evidence(field, [Candidate(MUG_AT, 0.2, 0.2, 0, source="crops", views=1)], 0.55)
+    assert out.latency_ms > field.latency_ms  # the evidence's time is part of the query's
+    weak = with_crop_evidence(field, evidence(Candidate(MUG_AT, 0.2, 0.2, 0, "crops", 1)), {}, 0.55)
     assert not weak.found and weak.point is None and weak.score == 0.3
-    assert with_crop_evidence(field, [], 0.55) == field
+    none = with_crop_evidence(field, evidence(), {}, 0.55)
+    assert (none.found, none.point, none.score, none.candidates) == (False, None, 0.3, field.candidates)
 
 
 def test_index_keyframes_reads_depth_pngs_and_skips_keyframes_without_pyramid(tmp_path):

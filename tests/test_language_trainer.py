@@ -193,3 +193,23 @@ def test_query_cli_rejects_bad_input(tmp_path, capsys):
     assert "go together" in capsys.readouterr().err
     assert main(["query", "red mug", "--map", str(tmp_path)]) == EXIT_BAD_INPUT
     assert "no language field" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("field_only", [False, True])
+def test_query_cli_answers_from_a_saved_map(trained, tmp_path, capsys, monkeypatch, field_only):
+    import json
+
+    import mapping.language.encoders as encoders
+    from skills.cli import EXIT_OK, main
+
+    splat, lt, enc, _, _ = trained
+    path = save_map(splat, tmp_path / "map", extra_writers=[partial(save_language, lt)])
+    monkeypatch.setattr(encoders, "load_encoder", lambda cfg: enc)  # the map's encoder, offline
+    argv = ["query", "red", "--map", str(path), "--json", "--top-k", "2"] + ["--field-only"] * field_only
+    assert main(argv) == EXIT_OK
+    out = json.loads(capsys.readouterr().out)
+    assert out["query"] == "red" and 1 <= len(out["candidates"]) <= 2 and out["latency_ms"] > 0
+    sources = {c["source"] for c in out["candidates"]}
+    assert (sources == {"field"}) if field_only else ("crops" in sources)
+    if not field_only:  # the crops alone localize it after 60 field steps (the field may not yet)
+        assert out["found"] and np.linalg.norm(np.array(out["point"]) - CENTRES["red"]) < 0.5, out

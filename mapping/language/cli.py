@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 import cv2
@@ -79,11 +78,8 @@ def run_query(args: argparse.Namespace) -> int:
     result = lmap.query(args.text, top_k=args.top_k)
     if not args.field_only:
         evidence, poses = load_crop_evidence(args.map, cfg.language, encoder)  # loading, not the query
-        t0 = time.perf_counter()
-        extra = evidence.candidates(args.text, poses)
-        latency = result.latency_ms + (time.perf_counter() - t0) * 1000.0
-        result = with_crop_evidence(result, extra, cfg.language.found_threshold)
-        result.latency_ms, result.candidates = latency, result.candidates[: args.top_k]
+        result = with_crop_evidence(result, evidence, poses, cfg.language.found_threshold)
+        result.candidates = result.candidates[: args.top_k]
     out = result.to_json()
     if T is not None:
         w, h = args.size or (

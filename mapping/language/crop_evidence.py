@@ -20,6 +20,7 @@ themselves are ready within a second of each keyframe, so a query also reads the
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
@@ -193,13 +194,19 @@ def index_keyframes(evidence: CropEvidence, pyramids, keyframes: Mapping) -> dic
     return {kf_id: np.asarray(kf.T_world_cam, np.float64) for kf_id, kf in keyframes.items()}
 
 
-def with_crop_evidence(result: QueryResult, evidence: list[Candidate], threshold: float) -> QueryResult:
-    """``result`` (the field's answer) with the crop-evidence candidates merged in: candidates sorted
-    by score, found and point from the best of either kind (the per-Gaussian relevancy stays the
-    field's)."""
-    cands = sorted([*result.candidates, *evidence], key=lambda cd: cd.score, reverse=True)
+def with_crop_evidence(
+    result: QueryResult, evidence: CropEvidence, poses: Mapping[int, np.ndarray], threshold: float
+) -> QueryResult:
+    """``result`` (the field's answer to ``result.query``) with the crop ``evidence``'s candidates
+    (keyframe ``poses``: id -> T_world_cam (4, 4)) merged in: candidates sorted by score, found and
+    point from the best of either kind (the per-Gaussian relevancy stays the field's), and the
+    evidence's time added to ``latency_ms``."""
+    t0 = time.perf_counter()
+    crops = evidence.candidates(result.query, poses)
+    cands = sorted([*result.candidates, *crops], key=lambda cd: cd.score, reverse=True)
+    latency_ms = result.latency_ms + (time.perf_counter() - t0) * 1000.0
     if not cands:
-        return result
+        return replace(result, latency_ms=latency_ms)
     best = cands[0]
     found = best.score >= threshold
     return replace(
@@ -209,4 +216,5 @@ def with_crop_evidence(result: QueryResult, evidence: list[Candidate], threshold
         score=best.score,
         scale=best.scale,
         candidates=cands,
+        latency_ms=latency_ms,
     )
