@@ -49,6 +49,8 @@ class WorldModelSettings:
     language_max_age_s: how stale the cached language map may get; crop_evidence: queries also read
     the keyframes' crop embeddings directly (:mod:`mapping.language.crop_evidence`);
     trail_spacing_m: spacing of the recorded robot positions (free space for the grid);
+    odometry_hz: how often wheel odometry is fed to the tracker, apart from the captures (a capture
+    that arrived before it was read, as over ROS 2, needs readings around its stamp to interpolate);
     still_capture_hz / still_language_repeat / still_torch_threads: while the robot stands still for
     training (:meth:`set_training_duty`): capture rate (still frames add nothing to the map, and
     capturing and tracking them took most of the CPU), language-field steps per splat step (the splat
@@ -64,12 +66,13 @@ class WorldModelSettings:
     language_max_age_s: float = 5.0
     crop_evidence: bool = True
     trail_spacing_m: float = 0.05
+    odometry_hz: float = 20.0
 
     def __post_init__(self) -> None:
-        if not self.capture_hz > 0 or not self.still_capture_hz > 0:
+        if not self.capture_hz > 0 or not self.still_capture_hz > 0 or not self.odometry_hz > 0:
             raise ValueError(
-                f"WorldModelSettings.capture_hz and still_capture_hz must be > 0, got "
-                f"{self.capture_hz}, {self.still_capture_hz}"
+                f"WorldModelSettings.capture_hz, still_capture_hz and odometry_hz must be > 0, got "
+                f"{self.capture_hz}, {self.still_capture_hz}, {self.odometry_hz}"
             )
         if not 0 < self.train_duty <= 1:
             raise ValueError(f"WorldModelSettings.train_duty must be in (0, 1], got {self.train_duty}")
@@ -183,6 +186,7 @@ class WorldModel:
             self._threads = [
                 threading.Thread(target=self._guard(self._capture_loop), name="world-capture", daemon=True),
                 threading.Thread(target=self._guard(self._grid_loop), name="world-grid", daemon=True),
+                threading.Thread(target=self._guard(self._odometry_loop), name="world-odometry", daemon=True),
             ]
             self.mapper.start_training()
             for t in self._threads:
@@ -234,6 +238,11 @@ class WorldModel:
             if self._fed_odom is None or odo.stamp > self._fed_odom.stamp:  # a repeat is not a new one
                 if self.mapper.add_odometry(odo):
                     self._fed_odom = odo
+
+    def _odometry_loop(self) -> None:
+        period = 1.0 / self.settings.odometry_hz
+        while not self._stop.wait(period):
+            self._add_odometry()
 
     def _capture_loop(self) -> None:
         while not self._stop.is_set():

@@ -497,6 +497,47 @@ def test_world_model_maps_online_and_serves_the_skill(robot_cfg, tmp_path):
     assert torch.get_num_threads() == threads_before
 
 
+class LateRig(RoomRig):
+    """Each capture reaches the world model ``late_s`` after its stamp, as over ROS 2, where the newest
+    complete capture arrived a while before it is read and the loop is slow."""
+
+    late_s = 0.9
+
+    def capture(self):
+        frames = super().capture()
+        time.sleep(self.late_s)
+        return frames
+
+
+def test_world_model_tracks_captures_that_arrive_late(robot_cfg, tmp_path):
+    # The wheel readings read around each capture no longer bracket its stamp closely enough to
+    # interpolate; without readings fed in between, tracking lost the wheel prior and held the pose
+    # when visual odometry failed, so a scan turn counted half the rotation (found over ROS 2).
+    from language_standin import StandInEncoder
+
+    from skills.world_model import WorldModel
+
+    base = FakeBase(robot_cfg, (0.2, 0.1, 0.0))
+    torso = FakeTorso(robot_cfg)
+    world = WorldModel(
+        robot_cfg, base, torso, LateRig(robot_cfg, base, torso), tmp_path, encoder=StandInEncoder()
+    )
+    world.start()
+    try:
+        assert world.wait_for_frames(1, timeout_s=20.0)
+        t_end = time.monotonic() + 5.0
+        while time.monotonic() < t_end:  # ~30 deg between captures: beyond visual odometry alone
+            base.command(0.0, 0.6)
+            time.sleep(0.05)
+        base.command(0.0, 0.0)
+        assert world.wait_for_frames(2, timeout_s=20.0)
+        yaw, true_yaw = world.base_pose()[2], base.planar()[2]
+        assert abs(math.remainder(yaw - true_yaw, math.tau)) < 0.05, (yaw, true_yaw)
+    finally:
+        world.stop()
+        base.close()
+
+
 def test_world_model_surfaces_a_capture_fault(robot_cfg, tmp_path):
     from language_standin import StandInEncoder
 

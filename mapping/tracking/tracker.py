@@ -23,6 +23,7 @@ Fusion with wheel odometry (base_link in ``odom``, planar):
 
 from __future__ import annotations
 
+import threading
 from bisect import bisect_left
 from collections import Counter, deque
 from dataclasses import dataclass, field
@@ -105,6 +106,9 @@ class _Keyframe:
     features: object | None = None  # ORB features for the PnP fallback, computed when first needed
 
 
+_MAX_ODOMETRY = 8192  # buffered wheel readings (minutes at the feed rate)
+
+
 class Tracker:
     """Tracks the rig's ``mapping.tracking_camera``; see the module docstring for the fusion."""
 
@@ -124,6 +128,7 @@ class Tracker:
         self.selector = KeyframeSelector(cfg.mapping.keyframe)
         self.stats = TrackerStats()
         self._odo: list[Odometry] = []
+        self._odo_lock = threading.Lock()  # wheel readings may come from another thread than frames
         self._vo: RgbdOdometry | None = None
         self._shape: tuple[int, int] | None = None
         self._K: np.ndarray | None = None
@@ -138,28 +143,32 @@ class Tracker:
         vals = (odo.stamp, odo.x, odo.y, odo.yaw, odo.v, odo.omega)
         if not all(np.isfinite(v) for v in vals):
             return self._reject("odometry_non_finite")
-        if self._odo and odo.stamp <= self._odo[-1].stamp:
-            return self._reject("odometry_stamp_not_increasing")
-        self._odo.append(odo)
+        with self._odo_lock:
+            if self._odo and odo.stamp <= self._odo[-1].stamp:
+                return self._reject("odometry_stamp_not_increasing")
+            self._odo.append(odo)
+            del self._odo[:-_MAX_ODOMETRY]  # a robot standing still makes no keyframe to prune at
         return True
 
     def wheel_pose_at(self, stamp: float) -> np.ndarray | None:
         """T_odom_base (4, 4) at ``stamp``: interpolated between the buffered readings around it, or
         extrapolated with the nearest reading's (v, omega) up to ``max_odometry_gap_s`` beyond them
         (wheel readings may arrive slower than, and before, the frames). None when not covered."""
-        if not self._odo:
+        with self._odo_lock:
+            odo = list(self._odo)
+        if not odo:
             return None
-        stamps = [o.stamp for o in self._odo]
+        stamps = [o.stamp for o in odo]
         i = bisect_left(stamps, stamp)
         gap = self.settings.max_odometry_gap_s
         if 0 < i < len(stamps):
-            a, b = self._odo[i - 1], self._odo[i]
+            a, b = odo[i - 1], odo[i]
             if b.stamp - a.stamp > 2 * gap:
                 return None
             w = (stamp - a.stamp) / (b.stamp - a.stamp)
             dyaw = np.arctan2(np.sin(b.yaw - a.yaw), np.cos(b.yaw - a.yaw))
             return planar_pose(a.x + w * (b.x - a.x), a.y + w * (b.y - a.y), a.yaw + w * dyaw)
-        o = self._odo[0] if i == 0 else self._odo[-1]
+        o = odo[0] if i == 0 else odo[-1]
         dt = stamp - o.stamp
         if abs(dt) > gap:
             return None
@@ -172,9 +181,10 @@ class Tracker:
         """Drop readings no frame can need any more: those before the keyframe's (the oldest
         reference) stamp, keeping one earlier reading to interpolate from."""
         assert self._kf is not None
-        stamps = [o.stamp for o in self._odo]
-        keep_from = max(bisect_left(stamps, self._kf.stamp) - 1, 0)
-        del self._odo[:keep_from]
+        with self._odo_lock:
+            stamps = [o.stamp for o in self._odo]
+            keep_from = max(bisect_left(stamps, self._kf.stamp) - 1, 0)
+            del self._odo[:keep_from]
 
     # --- frames ---------------------------------------------------------------------------------
     def _reject(self, reason: str) -> bool:
