@@ -8,7 +8,13 @@ import cv2
 import numpy as np
 import pytest
 
-from mapping.language.crop_evidence import CropEvidence, EvidenceConfig, index_keyframes, with_crop_evidence
+from mapping.language.crop_evidence import (
+    CropEvidence,
+    EvidenceConfig,
+    crop_points,
+    index_keyframes,
+    with_crop_evidence,
+)
 from mapping.language.pyramid import PyramidEmbeddings, pyramid_levels
 from mapping.language.query import Candidate, QueryResult
 
@@ -117,6 +123,20 @@ def test_crops_without_depth_are_dropped():
     assert len(ev) == 1 and ev.candidates("mug", {0: np.eye(4)}) == []
 
 
+def test_a_thin_object_is_placed_in_front_of_the_wall_behind_it():
+    # A bottle 2 px wide at 1.2 m before a wall at 3 m: a median over the crop centre read the wall.
+    depth = np.full((H, W), 3.0, np.float32)
+    depth[:, 19:21] = 1.2
+    depth[0:3, 0:3] = 0.0  # invalid pixels are never the nearest
+    pyr = _pyramid([])
+    _, pts, size = crop_points(pyr, depth, K)
+    centre = np.argmin(np.hypot(pts[:, 0] / pts[:, 2], pts[:, 1] / pts[:, 2]))  # the crop at the bottle
+    assert pts[centre, 2] == pytest.approx(1.2)
+    far_left = pts[:, 0] / pts[:, 2] < -0.3  # crops whose window misses the bottle see the wall
+    assert far_left.any() and np.allclose(pts[far_left, 2], 3.0)
+    assert np.all(size > 0)
+
+
 def test_merge_takes_the_best_of_field_and_crops():
     field = QueryResult(
         "mug",
@@ -160,7 +180,7 @@ def test_index_keyframes_reads_depth_pngs_and_skips_keyframes_without_pyramid(tm
 
 
 def test_config_is_validated():
-    with pytest.raises(ValueError, match="depth_median_px"):
-        EvidenceConfig(depth_median_px=4)
+    with pytest.raises(ValueError, match="depth_window"):
+        EvidenceConfig(depth_window=1.5)
     with pytest.raises(ValueError):
         EvidenceConfig(radius_m=0.0)

@@ -6,7 +6,9 @@ so a small object seen from close by in a new place is learnt minutes later). Th
 themselves are ready within a second of each keyframe, so a query also reads them directly:
 
 - each crop of a keyframe's pyramid gets a 3D point: its centre pixel back-projected with the
-  keyframe's depth (median-filtered), kept in the camera frame so that later pose updates (BA)
+  nearest depth in a window around it (a quarter of the crop's side: the crop's subject stands in
+  front of its background, and a thin bottle is narrower than a median filter, which put it on the
+  wall behind), kept in the camera frame so that later pose updates (BA)
   apply when the query transforms it with the keyframe's current ``T_world_cam``;
 - a query scores every crop with LERF relevancy against the canonical negatives (their maxima are
   cached per crop), keeps the crops above ``min_relevancy``, and greedily clusters them in 3D
@@ -37,23 +39,22 @@ from mapping.language.relevancy import relevancy_from_dots
 @dataclass(frozen=True)
 class EvidenceConfig:
     """radius_m: crops within this of a cluster's seed support it; min_views: keyframes a detection
-    needs for its full score; min_relevancy: crops under this are not evidence; depth_median_px:
-    median filter (odd, px) of the depth before reading crop centres; max_candidates per query."""
+    needs for its full score; min_relevancy: crops under this are not evidence; depth_window: side of
+    the window (a fraction of the crop's side, at least 3 px) whose nearest valid depth places a crop's
+    centre; max_candidates per query."""
 
     radius_m: float = 0.3
     min_views: int = 3
     min_relevancy: float = 0.5
-    depth_median_px: int = 5
+    depth_window: float = 0.25
     max_candidates: int = 5
     max_crops: int = 4096  # best crops clustered per query
 
     def __post_init__(self) -> None:
         if self.radius_m <= 0 or self.min_views < 1 or self.max_candidates < 1 or self.max_crops < 1:
             raise ValueError(f"invalid EvidenceConfig {self}")
-        if self.depth_median_px < 1 or self.depth_median_px % 2 == 0:
-            raise ValueError(
-                f"EvidenceConfig.depth_median_px must be odd and >= 1, got {self.depth_median_px}"
-            )
+        if not 0 <= self.depth_window <= 1:
+            raise ValueError(f"EvidenceConfig.depth_window must be in [0, 1], got {self.depth_window}")
 
 
 @dataclass
@@ -65,16 +66,19 @@ class _Keyframe:
 
 
 def crop_points(
-    pyr: PyramidEmbeddings, depth: np.ndarray, K: np.ndarray, median_px: int = 5
+    pyr: PyramidEmbeddings, depth: np.ndarray, K: np.ndarray, window: float = 0.25
 ) -> tuple[torch.Tensor, np.ndarray, np.ndarray]:
     """Crops of ``pyr`` with valid depth at their centre: (embeddings (n, D) float32, points (n, 3)
     float32 in the camera frame, crop side (n,) metres). depth (h, w) float32 metres (0 = none) and
     K (3, 3) belong to the keyframe image; the pyramid may be of a larger image of the same view."""
     h, w = depth.shape
-    d = cv2.medianBlur(np.ascontiguousarray(depth, np.float32), median_px) if median_px > 1 else depth
+    valid = (depth > 0) & np.isfinite(depth)
+    far = np.where(valid, depth, np.inf).astype(np.float32)  # invalid pixels are never the nearest
     sx, sy = w / pyr.width, h / pyr.height
     embs, pts, sizes = [], [], []
     for lv, grid in zip(pyr.levels, pyr.grids, strict=True):
+        k = max(3, int(round(lv.kernel * sy * window))) | 1  # odd, so the window centres on the pixel
+        d = cv2.erode(far, np.ones((k, k), np.uint8))  # the nearest depth in the window
         uu, vv = np.meshgrid((lv.centers_u + 0.5) * sx - 0.5, (lv.centers_v + 0.5) * sy - 0.5)
         ui = np.clip(np.rint(uu).astype(int), 0, w - 1)
         vi = np.clip(np.rint(vv).astype(int), 0, h - 1)
@@ -110,7 +114,7 @@ class CropEvidence:
 
     def add(self, kf_id: int, pyr: PyramidEmbeddings, depth: np.ndarray, K: np.ndarray) -> None:
         """Index keyframe ``kf_id``'s crops (see :func:`crop_points`)."""
-        emb, pts, size = crop_points(pyr, depth, K, self.config.depth_median_px)
+        emb, pts, size = crop_points(pyr, depth, K, self.config.depth_window)
         neg_max = (emb @ self.negatives.T).max(dim=1).values if len(emb) else torch.zeros(0)
         self._kfs[kf_id] = _Keyframe(emb.to(torch.float16), neg_max.float(), pts, size)
 
