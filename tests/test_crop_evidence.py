@@ -127,14 +127,18 @@ def test_a_thin_object_is_placed_in_front_of_the_wall_behind_it():
     # A bottle 2 px wide at 1.2 m before a wall at 3 m: a median over the crop centre read the wall.
     depth = np.full((H, W), 3.0, np.float32)
     depth[:, 19:21] = 1.2
-    depth[0:3, 0:3] = 0.0  # invalid pixels are never the nearest
+    depth[0:12, 0:12] = 0.0  # invalid pixels are never the nearest (crops there get no point)
     pyr = _pyramid([])
     _, pts, size = crop_points(pyr, depth, K)
     centre = np.argmin(np.hypot(pts[:, 0] / pts[:, 2], pts[:, 1] / pts[:, 2]))  # the crop at the bottle
     assert pts[centre, 2] == pytest.approx(1.2)
     far_left = pts[:, 0] / pts[:, 2] < -0.3  # crops whose window misses the bottle see the wall
     assert far_left.any() and np.allclose(pts[far_left, 2], 3.0)
-    assert np.all(size > 0)
+    assert np.all(size > 0) and np.all(pts[:, 2] <= 3.0)
+    # Windows as large as the crops reach past the image edge: no depth there is no point either.
+    depth[:, :12] = 0.0
+    _, pts, _ = crop_points(pyr, depth, K, window=1.0)
+    assert len(pts) and np.all(pts[:, 2] <= 3.0)
 
 
 def test_merge_takes_the_best_of_field_and_crops():

@@ -78,7 +78,9 @@ def crop_points(
     embs, pts, sizes = [], [], []
     for lv, grid in zip(pyr.levels, pyr.grids, strict=True):
         k = max(3, int(round(lv.kernel * sy * window))) | 1  # odd, so the window centres on the pixel
-        d = cv2.erode(far, np.ones((k, k), np.uint8))  # the nearest depth in the window
+        # The nearest depth in the window; replicated borders (erode's default border is FLT_MAX,
+        # which turned windows without valid depth into finite points at 3e38 m).
+        d = cv2.erode(far, np.ones((k, k), np.uint8), borderType=cv2.BORDER_REPLICATE)
         uu, vv = np.meshgrid((lv.centers_u + 0.5) * sx - 0.5, (lv.centers_v + 0.5) * sy - 0.5)
         ui = np.clip(np.rint(uu).astype(int), 0, w - 1)
         vi = np.clip(np.rint(vv).astype(int), 0, h - 1)
