@@ -3,13 +3,14 @@
 Candidates lie on rings ``navigation.standoff_m`` around the object's xy (every 5 degrees, three
 radii across the band), facing the object; when none of them qualifies (an object in the middle of a
 wide island is farther than the band from any place the footprint fits), rings every cell out to
-``standoff_extra_m`` beyond the band are tried. A candidate must be free in the inflated grid (the whole
-footprint fits) and have a clear line of sight: the raw-grid ray from the candidate to the object
-may cross no occupied cell except the run of non-free cells that holds the object itself (the object
-and the counter or shelf it stands on; the cameras look over it). Unknown cells do not block the
-line of sight (the arrival check looks again). Among the rest, poses reachable from the robot (same
-8-connected free region of the inflated grid as the robot, or as the nearest free cell to it) win,
-then the shortest straight-line distance from the robot.
+``standoff_extra_m`` beyond the band are tried, nearest first, and the first with a candidate wins.
+A candidate must be free in the inflated grid (the whole footprint fits) and have a clear line of
+sight: the raw-grid ray from the candidate to the object may cross no occupied cell except the run
+of non-free cells that holds the object itself (the object and the counter or shelf it stands on;
+the cameras look over it). Unknown cells do not block the line of sight (the arrival check looks
+again). Among the rest, poses reachable from the robot (same 8-connected free region of the inflated
+grid as the robot, or as the nearest free cell to it) win, then the shortest straight-line distance
+from the robot.
 """
 
 from __future__ import annotations
@@ -78,10 +79,11 @@ def standoff_goal(
     if not (np.isfinite(obj).all() and np.isfinite(robot).all()):
         raise ValueError(f"object {obj.tolist()} and robot {robot.tolist()} positions must be finite")
     lo, hi = nav_cfg.standoff_m
-    # The band first; if nothing there is free (an object deep on a wide counter), farther rings.
+    # The band first; if nothing there is free (an object deep on a wide counter), farther rings one
+    # at a time, nearest first (the robot should stop as close to the band as the map allows).
     step = inflated.resolution
     farther = np.arange(hi + step, hi + nav_cfg.standoff_extra_m + 1e-9, step)
-    for radii in (np.linspace(lo, hi, _N_RADII), farther):
+    for radii in (np.linspace(lo, hi, _N_RADII), *farther[:, None]):
         cand = standoff_candidates(obj, radii)
         cand = cand[inflated.values_at(cand[:, :2]) == FREE]
         cand = cand[line_of_sight(raw, cand[:, :2], obj)]

@@ -131,4 +131,6 @@ def test_object_deep_on_a_wide_island_gets_the_nearest_ring_beyond_the_band(robo
     assert pose is not None
     d = math.hypot(pose[0] - obj[0], pose[1] - obj[1])
     assert nav.standoff_m[1] < d <= nav.standoff_m[1] + nav.standoff_extra_m + 1e-9
+    # The nearest ring that fits the footprint: 0.5 m to the island's edge plus the inflation.
+    assert d <= 0.5 + robot_cfg.base.footprint_radius_m + 2 * raw.resolution, d
     assert pose[1] < 2.0 and int(inflated.values_at(np.array(pose[:2]))) == FREE  # the robot's side
