@@ -3,7 +3,7 @@
 Candidates lie on rings ``navigation.standoff_m`` around the object's xy (every 5 degrees, three
 radii across the band), facing the object; when none of them qualifies (an object in the middle of a
 wide island is farther than the band from any place the footprint fits), rings every cell out to
-``standoff_extra_m`` beyond the band are tried, nearest first, and the first with a candidate wins.
+``standoff_extra_m`` beyond the band are tried (there the nearest ring wins, after reachability).
 A candidate must be free in the inflated grid (the whole footprint fits) and have a clear line of
 sight: the raw-grid ray from the candidate to the object may cross no occupied cell except the run
 of non-free cells that holds the object itself (the object and the counter or shelf it stands on;
@@ -79,11 +79,11 @@ def standoff_goal(
     if not (np.isfinite(obj).all() and np.isfinite(robot).all()):
         raise ValueError(f"object {obj.tolist()} and robot {robot.tolist()} positions must be finite")
     lo, hi = nav_cfg.standoff_m
-    # The band first; if nothing there is free (an object deep on a wide counter), farther rings one
-    # at a time, nearest first (the robot should stop as close to the band as the map allows).
+    # The band first; if nothing there is free (an object deep on a wide counter), the farther rings,
+    # where a reachable pose on the nearest ring wins (stop as close to the band as the map allows).
     step = inflated.resolution
     farther = np.arange(hi + step, hi + nav_cfg.standoff_extra_m + 1e-9, step)
-    for radii in (np.linspace(lo, hi, _N_RADII), *farther[:, None]):
+    for radii in (np.linspace(lo, hi, _N_RADII), farther):
         cand = standoff_candidates(obj, radii)
         cand = cand[inflated.values_at(cand[:, :2]) == FREE]
         cand = cand[line_of_sight(raw, cand[:, :2], obj)]
@@ -91,6 +91,8 @@ def standoff_goal(
             break
     else:
         return None
+    beyond = radii is farther
+    ring = np.rint(np.linalg.norm(cand[:, :2] - obj, axis=1) / step) if beyond else np.zeros(len(cand))
 
     free = inflated.data == FREE
     _, labels = cv2.connectedComponents(free.astype(np.uint8), connectivity=8)
@@ -99,7 +101,7 @@ def standoff_goal(
     robot_label = _robot_region(inflated, labels, free, robot)
     unreachable = cand_label != robot_label
     dist = np.linalg.norm(cand[:, :2] - robot, axis=1)
-    best = np.lexsort((dist, unreachable))[0]
+    best = np.lexsort((dist, ring, unreachable))[0]
     x, y, yaw = cand[best]
     return float(x), float(y), float(yaw)
 
