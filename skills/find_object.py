@@ -32,6 +32,7 @@ import enum
 import math
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from typing import TYPE_CHECKING
@@ -54,6 +55,7 @@ if TYPE_CHECKING:
     from skills.world_model import View, WorldModel
 
 Pose2D = tuple[float, float, float]
+MAX_EVENTS = 1000  # FindObjectResult.events kept per run (the latest)
 SCAN_MIN_OMEGA = 0.15  # rad/s: slower turns stall in the drives' deadband (nav.follower's creep rate)
 PHASES = ("scan", "localize", "plan", "navigate", "verify", "result")
 
@@ -114,7 +116,9 @@ class Progress:
 @dataclass
 class FindObjectResult:
     """object_point: (3,) map frame; goal_pose / final_pose: (x, y, yaw) map frame (the world model's
-    estimate, not ground truth); phases: seconds spent per phase (a repeated phase accumulates)."""
+    estimate, not ground truth); phases: seconds spent per phase (a repeated phase accumulates);
+    events: (seconds since the start, phase, message) of every distinct step the run took (the
+    last ``MAX_EVENTS``), so a report can say why a search ended where it did."""
 
     query: str
     error_code: ErrorCode
@@ -125,6 +129,7 @@ class FindObjectResult:
     verified: bool = False
     phases: dict[str, float] = field(default_factory=dict)
     final_pose: Pose2D | None = None
+    events: list[tuple[float, str, str]] = field(default_factory=list)
 
     @property
     def success(self) -> bool:
@@ -307,7 +312,8 @@ class _Run:
         self.deadline = time.monotonic() + goal.timeout_s
         self.phases: dict[str, float] = {}
         self.phase = "scan"
-        self._phase_t0 = time.monotonic()
+        self._t0 = self._phase_t0 = time.monotonic()
+        self.events: deque[tuple[float, str, str]] = deque(maxlen=MAX_EVENTS)
         self.best_score: float | None = None
         self.nav: dict[str, float | None] = {"distance_remaining": None, "eta_s": None}
         self.message = ""
@@ -316,6 +322,7 @@ class _Run:
         self.visited: list[np.ndarray] = []  # frontier centroids and viewpoints tried
         self.scanned_from: list[np.ndarray] = []  # (x, y) of every scan
         self.candidates: list = []  # the last query's candidates (point (3,), score), best first
+        self.drive_failure = ""  # why the last exploring drive could not start
         nav = self.cfg.navigation
         if goal.standoff_m is not None:  # a requested standoff: keep the band's width around it
             half = (nav.standoff_m[1] - nav.standoff_m[0]) / 2
@@ -327,6 +334,8 @@ class _Run:
         now = time.monotonic()
         self.phases[self.phase] = self.phases.get(self.phase, 0.0) + now - self._phase_t0
         self.phase, self._phase_t0, self.message = phase, now, message
+        if not self.events or self.events[-1][1:] != (phase, message):
+            self.events.append((round(now - self._t0, 1), phase, message))
         if phase != "navigate":
             self.nav = {"distance_remaining": None, "eta_s": None}
         self.emit()
@@ -410,6 +419,7 @@ class _Run:
             verified=verified,
             phases={k: round(v, 3) for k, v in self.phases.items()},
             final_pose=final_pose,
+            events=list(self.events),
         )
 
     def _tick(self, stop: threading.Event) -> None:
@@ -487,6 +497,10 @@ class _Run:
                 self.visited.append(goal_xy if kind == "viewpoint" else look_xy)
                 yaw = math.atan2(look_xy[1] - goal_xy[1], look_xy[0] - goal_xy[0])
                 if not self._drive((float(goal_xy[0]), float(goal_xy[1]), yaw), explore=True):
+                    self.enter(
+                        "scan",
+                        f"skipped {what} at ({goal_xy[0]:.2f}, {goal_xy[1]:.2f}): {self.drive_failure}",
+                    )
                     continue
                 stops += 1
                 self._scan((None,))
@@ -710,6 +724,7 @@ class _Run:
         if outcome.code is ErrorCode.NONE:
             return True
         if explore and outcome.code in _PLAN_CODES:
+            self.drive_failure = f"{outcome.code.name}: {outcome.message}"
             return False
         raise _Stop(outcome.code, outcome.message)
 

@@ -207,6 +207,7 @@ def _summary(query: str, robot: Any, elapsed_s: float) -> dict[str, Any]:
         "verified": d.get("verified", False),
         "elapsed_s": round(elapsed_s, 2),
         "phases": d.get("phases", {}),
+        "events": d.get("events", []),
         "distance_to_object_m": None,
         "facing_error_deg": None,
         "gt_object_center": None,

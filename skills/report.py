@@ -130,6 +130,16 @@ def write_report(rec: MissionRecord, out: Path | str) -> Path:
         rec.grid.save_nav2(out / "map")
     for title, name in images:
         lines += ["", f"## {title}", "", f"![{title}]({name})"]
+    steps = s.get("events") or []
+    if steps:
+        lines += [
+            "",
+            "## Skill steps",
+            "",
+            "```",
+            *(f"[{t:6.1f}s] {ph:<8} {msg}" for t, ph, msg in steps),
+            "```",
+        ]
     if rec.events:
         lines += ["", "## Log", "", "```", *rec.events[-200:], "```"]
     path = out / "report.md"

@@ -111,6 +111,12 @@ def test_scans_localizes_drives_and_verifies(cfg):
     assert all(e.frames > 0 and e.pose is not None for e in s.events)
     assert s.events[-1].best_score == pytest.approx(0.8)
     assert s.world.starts == s.world.stops == 1
+    # the run's steps, for the report: every distinct step once, in time order, ending with the result
+    steps = r.events
+    assert steps[0][1] == "scan" and steps[-1][1:] == ("result", r.message)
+    assert [t for t, _, _ in steps] == sorted(t for t, _, _ in steps)
+    assert all(a[1:] != b[1:] for a, b in zip(steps, steps[1:], strict=False))
+    assert {ph for _, ph, _ in steps} >= {"scan", "localize", "plan", "navigate", "verify", "result"}
 
 
 NEAR = (0.5, 0.0, 0.0)  # 1.8 m from the object: short drives for tests about what happens there
@@ -206,6 +212,17 @@ def test_explores_a_frontier_when_the_scan_does_not_find_it(cfg):
     r = s.run()
     assert r.error_code is ErrorCode.NONE, r.message
     assert any("frontier" in e.message for e in s.events)
+
+
+def test_an_unreachable_frontier_is_skipped_and_the_steps_say_why(cfg):
+    only_frontiers = replace(ONE_TURN, max_frontiers=2, min_view_gain_m2=1e9)  # no viewpoint qualifies
+    s = Setup(cfg, start=(-1.5, 0.0, 0.0), visible=lambda w: False, settings=only_frontiers)
+    s.room.set_known((-3.5, -3.5, 0.0, 3.5))  # a frontier at x = 0 ...
+    s.room.add_box((-0.7, -3.5, -0.6, 3.5))  # ... behind a wall across the room
+    r = s.run(explore_if_not_found=True, timeout_s=60.0)
+    assert r.error_code is ErrorCode.NOT_FOUND and "after 0 exploration stops" in r.message, r.message
+    skipped = [m for _, _, m in r.events if m.startswith("skipped frontier")]
+    assert skipped and all("NO_VALID_PATH" in m or "GOAL_OCCUPIED" in m for m in skipped), r.events
 
 
 def test_goal_occupied_when_no_free_standoff(cfg):

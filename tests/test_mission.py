@@ -59,6 +59,8 @@ def test_absent_object_is_not_found_and_the_report_is_complete(tmp_path):
     for name in ("report.md", "result.json", "occupancy.png", "final_view.png", "map.yaml", "map.pgm"):
         assert (out / name).is_file(), name
     assert json.loads((out / "result.json").read_text()) == summary
+    assert summary["events"][-1][1:] == ["result", summary["message"]]  # the skill's steps, in the report
+    assert "## Skill steps" in (out / "report.md").read_text()
     grid = OccupancyGrid.load_nav2(out / "map.yaml")
     assert (grid.data == 100).sum() > 100 and (grid.data == 0).sum() > 1000  # the scan mapped the room
     assert (out / "map" / "gaussians.ply").is_file()
