@@ -107,6 +107,8 @@ navigation:
   floor_max_z_m: 0.05          # a Gaussian centred below this is floor, however round (fresh depth seeds)
   obstacle_splat_radius_m: 0.05  # cap on an obstacle Gaussian's xy footprint (round seeds reach ~0.15 m;
                                # the footprint inflation closes the gaps between sparse seeds)
+  min_obstacle_gaussians: 2    # obstacle Gaussians a cell needs to be occupied: a lone floater's 0.3 m
+                               # inflation cut a grocery aisle off from the rest of the map
   floor_splat_radius_m: 0.30   # cap on a floor Gaussian's footprint (free evidence; obstacles win over it)
   trail_free_radius_m: 0.25    # disc around each past robot position marked free (< footprint: pose error)
   blind_radius_m: 1.2          # floor this near the robot is below every camera's view: plans may cross it

@@ -231,6 +231,7 @@ class Navigation(_Strict):
     extent_sigma: PosFloat
     floor_max_z_m: NonNegFloat
     obstacle_splat_radius_m: PosFloat
+    min_obstacle_gaussians: Annotated[int, Field(ge=1)]
     floor_splat_radius_m: PosFloat
     trail_free_radius_m: PosFloat
     blind_radius_m: PosFloat

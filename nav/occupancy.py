@@ -197,7 +197,7 @@ def _footprints(
 def _splat(
     grid: OccupancyGrid, target: np.ndarray, means_xy: np.ndarray, axes: np.ndarray, semi: np.ndarray
 ) -> None:
-    """Set ``target`` (H, W) bool True on the cells whose centres lie inside the ellipses
+    """Add 1 to ``target`` (H, W) int32 on the cells whose centres lie inside each of the ellipses
     (means_xy (N, 2), axes (N, 2, 2) unit column axes, semi (N, 2) m); each mean's cell always."""
     if len(means_xy) == 0:
         return
@@ -239,7 +239,7 @@ def _splat_group(
     inside = (m2 <= 1.0) | ((dr == 0) & (dc == 0))
     rows, cols = rc[:, 0:1] + dr, rc[:, 1:2] + dc  # (n, K)
     inside &= (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
-    target[rows[inside], cols[inside]] = True
+    np.add.at(target, (rows[inside], cols[inside]), 1)
 
 
 def grid_from_gaussians(
@@ -256,7 +256,10 @@ def grid_from_gaussians(
     the cells of its xy footprint (the ``extent_sigma`` ellipse, semi-axes capped at
     ``obstacle_splat_radius_m``) occupied; one entirely below the band, or with its mean below
     ``floor_max_z_m`` whatever its size (the floor), marks its footprint (capped at
-    ``floor_splat_radius_m``) free; one entirely above the band (ceiling) is ignored.
+    ``floor_splat_radius_m``) free; one entirely above the band (ceiling) is ignored. A cell is
+    occupied when at least ``min_obstacle_gaussians`` obstacle footprints cover it: surfaces are
+    covered many times over, while a lone floater, inflated by the footprint, would wall off a
+    passage.
 
     ``free_xy`` (M, 2): places the robot's centre has been; a disc of
     ``nav_cfg.trail_free_radius_m`` around each is free where no Gaussian says occupied (the floor
@@ -306,8 +309,8 @@ def grid_from_gaussians(
     w, h = int(np.ceil((xmax - x0) / res)), int(np.ceil((ymax - y0) / res))
     grid = OccupancyGrid(np.full((h, w), UNKNOWN, np.int8), res, (x0, y0))
 
-    occupied = np.zeros((h, w), bool)
-    free = np.zeros((h, w), bool)
+    occupied = np.zeros((h, w), np.int32)  # obstacle Gaussians covering each cell
+    free = np.zeros((h, w), np.int32)
     for target, sel, cap in (
         (occupied, obstacle, nav_cfg.obstacle_splat_radius_m),
         (free, floor, nav_cfg.floor_splat_radius_m),
@@ -317,6 +320,6 @@ def grid_from_gaussians(
     if len(free_xy):
         discs = np.full((len(free_xy), 2), nav_cfg.trail_free_radius_m)
         _splat(grid, free, free_xy, np.broadcast_to(np.eye(2), (len(free_xy), 2, 2)), discs)
-    grid.data[free] = FREE
-    grid.data[occupied] = OCCUPIED
+    grid.data[free > 0] = FREE
+    grid.data[occupied >= nav_cfg.min_obstacle_gaussians] = OCCUPIED
     return grid

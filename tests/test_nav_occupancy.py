@@ -66,7 +66,7 @@ def test_boxes_mark_occupied_floor_free_and_the_rest_unknown(robot_cfg):
 
 
 def test_obstacle_band_opacity_and_vertical_extent(robot_cfg):
-    nav = robot_cfg.navigation
+    nav = robot_cfg.navigation.model_copy(update={"min_obstacle_gaussians": 1})  # one Gaussian per case
     lo, hi = nav.obstacle_band_m
     k = nav.extent_sigma
     cases = {
@@ -90,7 +90,7 @@ def test_rotation_sets_vertical_extent_and_footprint(robot_cfg):
     """The rotated covariance decides: a long thin Gaussian lying on the floor is floor (free);
     turned upright (90 deg about x) it is a post in the band with a tiny footprint; lying along x
     at table height its footprint is a line along x, capped at obstacle_splat_radius_m."""
-    nav = robot_cfg.navigation
+    nav = robot_cfg.navigation.model_copy(update={"min_obstacle_gaussians": 1})  # one Gaussian per case
     s = np.sin(np.pi / 4)
     lying = gaussians([(1.0, 1.0, 0.02)], scale=(0.01, 0.25, 0.005))
     g = grid_from_gaussians(lying, nav, bounds=BOUNDS)
@@ -104,6 +104,16 @@ def test_rotation_sets_vertical_extent_and_footprint(robot_cfg):
         occ = np.argwhere(grid_from_gaussians(long_x, wide, bounds=BOUNDS).data == OCCUPIED)
         assert np.ptp(occ[:, 1]) * 0.05 == pytest.approx(2 * min(nav.extent_sigma * 0.2, cap), abs=0.051)
         assert np.ptp(occ[:, 0]) == 0
+
+
+def test_a_lone_floater_occupies_no_cell_a_surface_does(robot_cfg):
+    nav = robot_cfg.navigation
+    assert nav.min_obstacle_gaussians == 2
+    at = (1.0, 1.0, 0.8)
+    lone = grid_from_gaussians(gaussians([at], scale=0.02), nav, bounds=BOUNDS)
+    assert (lone.data == OCCUPIED).sum() == 0  # inflated, it would have blocked a 0.7 m wide passage
+    pair = grid_from_gaussians(gaussians([at, (1.0, 1.0, 1.2)], scale=0.02), nav, bounds=BOUNDS)
+    assert int(pair.values_at(np.array(at[:2]))) == OCCUPIED  # two at one place: a surface, e.g. a post
 
 
 def test_robot_trail_is_free_but_never_overrides_obstacles(robot_cfg):
