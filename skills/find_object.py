@@ -634,18 +634,33 @@ class _Run:
             if all(np.linalg.norm(np.asarray(f.centroid_xy) - v) > 0.5 for v in self.visited)
             and not in_blind_ring(f)
         ]
+        # Only frontiers whose free cell the robot can reach: one walled off by the map as it stands
+        # would cost a failed plan each (and a map that fragments used up every try that way).
+        reachable = self._reachable(inflated)
+        targets = replace(inflated, data=np.where(reachable, FREE, OCCUPIED).astype(inflated.data.dtype))
         best = None
         for f in fresh:
             c = np.asarray(f.centroid_xy, float)
-            free = nearest_free(inflated, c, max_m=1.5)
+            free = nearest_free(targets, c, max_m=1.5)
             if free is None:
-                self.visited.append(c)
                 continue
             rc = raw.world_to_cell(free)
             value = float(gain[rc[0], rc[1]])
             if best is None or value > best[2]:
                 best = (free, c, value)
         return best
+
+    def _reachable(self, inflated: OccupancyGrid) -> np.ndarray:
+        """(H, W) bool: the FREE cells of ``inflated`` in the robot's free region, as the planner sees
+        it (the blind zone around the robot opened); all False when the robot has no free cell near."""
+        here = np.asarray(self.pose()[:2], float)
+        opened = open_blind_zone(inflated, here, self.cfg.navigation.blind_radius_m)
+        labels, _ = ndimage.label(opened.data == FREE)
+        start = nearest_free(opened, here, max_m=1.0)  # the robot may stand in an inflation zone
+        if start is None:
+            return np.zeros(inflated.shape, bool)
+        rc = opened.world_to_cell(start)
+        return (labels == labels[rc[0], rc[1]]) & (inflated.data == FREE)
 
     def _next_viewpoint(
         self, inflated: OccupancyGrid, gain: np.ndarray
@@ -656,13 +671,7 @@ class _Run:
         cell of the grid), if that is at least ``min_view_gain_m2``; else None. inflated: the world
         model's inflated occupancy grid."""
         here = np.asarray(self.pose()[:2], float)
-        opened = open_blind_zone(inflated, here, self.cfg.navigation.blind_radius_m)
-        labels, _ = ndimage.label(opened.data == FREE)
-        start = nearest_free(opened, here, max_m=1.0)  # the robot may stand in an inflation zone
-        if start is None:
-            return None
-        rc = opened.world_to_cell(start)
-        free = np.argwhere((labels == labels[rc[0], rc[1]]) & (inflated.data == FREE))
+        free = np.argwhere(self._reachable(inflated))
         if len(free) == 0:
             return None
         centres = inflated.cell_to_world(free)

@@ -214,15 +214,19 @@ def test_explores_a_frontier_when_the_scan_does_not_find_it(cfg):
     assert any("frontier" in e.message for e in s.events)
 
 
-def test_an_unreachable_frontier_is_skipped_and_the_steps_say_why(cfg):
+def test_a_frontier_the_robot_cannot_reach_is_not_tried(cfg):
     only_frontiers = replace(ONE_TURN, max_frontiers=2, min_view_gain_m2=1e9)  # no viewpoint qualifies
-    s = Setup(cfg, start=(-1.5, 0.0, 0.0), visible=lambda w: False, settings=only_frontiers)
+    s = Setup(cfg, start=(-2.5, 0.0, 0.0), visible=lambda w: False, settings=only_frontiers)
     s.room.set_known((-3.5, -3.5, 0.0, 3.5))  # a frontier at x = 0 ...
-    s.room.add_box((-0.7, -3.5, -0.6, 3.5))  # ... behind a wall across the room
+    s.room.add_box((-2.0, -3.5, -1.9, 3.5))  # ... behind a wall across the room, 2 m from it
     r = s.run(explore_if_not_found=True, timeout_s=60.0)
     assert r.error_code is ErrorCode.NOT_FOUND and "after 0 exploration stops" in r.message, r.message
-    skipped = [m for _, _, m in r.events if m.startswith("skipped frontier")]
-    assert skipped and all("NO_VALID_PATH" in m or "GOAL_OCCUPIED" in m for m in skipped), r.events
+    assert not any("frontier" in m or "planning" in m for _, _, m in r.events), r.events
+    # Without the wall the same frontier is reachable and tried.
+    s = Setup(cfg, start=(-2.5, 0.0, 0.0), visible=lambda w: False, settings=only_frontiers)
+    s.room.set_known((-3.5, -3.5, 0.0, 3.5))
+    r = s.run(explore_if_not_found=True, timeout_s=60.0)
+    assert any(m.startswith("exploring frontier") for _, _, m in r.events), r.events
 
 
 def test_goal_occupied_when_no_free_standoff(cfg):
