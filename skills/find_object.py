@@ -170,6 +170,8 @@ class FindObjectSettings:
     verify_depth_tolerance_m: how far in front of the object an observed depth may be before the
     object counts as occluded in the front view.
     reapproach_m: when the verify re-query moves the object by more than this, plan once more.
+    verify_backoff_m: how much farther than the standoff the robot may back off to see an object
+    that is below (or above) the front camera's view there at every torso height;
     verify_match_m: how close the 3D point under the front view's relevancy peak must be to the
     re-queried object point for the peak to count as seeing it.
     language_steps_per_scan / train_wait_s / requery_s: after the first scan the robot stands still
@@ -199,6 +201,7 @@ class FindObjectSettings:
     verify_torso_candidates: int = 9
     reapproach_m: float = 0.3
     verify_match_m: float = 0.4
+    verify_backoff_m: float = 1.0
     language_steps_per_scan: int = 400
     train_wait_s: float = 120.0
     requery_s: float = 15.0
@@ -442,7 +445,9 @@ class _Run:
             self.result_point = point
             self._approach(point)
             self.enter("verify", f"checking {self.goal.query!r} in the front camera")
-            v = self._verify(point)
+            v = self._verify_from_farther(point)
+            if v is None:
+                v = self._verify(point)
             self.skill.last_verification = v
             if v.accepted:
                 return True
@@ -752,6 +757,36 @@ class _Run:
             self.check()
             raise _Stop(code, message)
 
+    def _verify_from_farther(self, point: np.ndarray) -> Verification | None:
+        """An object too low (or high) for the front camera at the standoff, at any torso height, is
+        verified from the nearest pose farther back along the line from it that sees it (up to
+        ``verify_backoff_m`` more), and the robot then returns to the standoff goal. None when the
+        object is in view from here, or no such pose is free and reachable (verify here then)."""
+        cam, n = self.skill.camera, self.s.verify_torso_candidates
+        pose = self.pose()
+        if in_front_view(self.cfg, cam, pose, point, best_torso_height(self.cfg, cam, pose, point, n)):
+            return None
+        _, inflated = self.world.occupancy(fresh=True)
+        here, obj = np.asarray(pose[:2], float), np.asarray(point[:2], float)
+        d0 = float(np.linalg.norm(here - obj))
+        away = (here - obj) / max(d0, 1e-6)
+        yaw = math.atan2(-away[1], -away[0])
+        for d in np.arange(d0 + 0.05, d0 + self.s.verify_backoff_m + 1e-9, 0.05):
+            xy = obj + d * away
+            look = (float(xy[0]), float(xy[1]), yaw)
+            h = best_torso_height(self.cfg, cam, look, point, n)
+            if inflated.values_at(xy[None])[0] != FREE or not in_front_view(self.cfg, cam, look, point, h):
+                continue
+            self.enter("verify", f"the object is below the view from here: looking from {d:.2f} m")
+            if not self._drive(look, explore=True):
+                return None
+            v = self._verify(point)
+            if v.accepted and self.result_goal is not None:
+                self.enter("navigate", f"seen from {d:.2f} m: back to the standoff")
+                self._drive(self.result_goal, explore=False)
+            return v
+        return None
+
     def _verify(self, point: np.ndarray) -> Verification:
         pose = self.pose()
         self._move_torso(
@@ -1042,6 +1077,19 @@ def heatmap_peak_point(
         return None
     ray = np.linalg.solve(np.asarray(K, float), np.array([c, r, 1.0]))  # pixel centres: integer (u, v)
     return (np.asarray(T_world_cam, float) @ np.append(ray * d, 1.0))[:3]
+
+
+def in_front_view(
+    cfg: RobotConfig, camera: str, pose: Pose2D, point: np.ndarray, height: float, margin: float = 0.05
+) -> bool:
+    """Does map point (3,) project into ``camera``'s image, ``margin`` (a fraction of the image) inside
+    its edges, for a base at planar ``pose`` and the torso at ``height``?"""
+    cam = cfg.camera(camera)
+    u, v, z = project(
+        point, planar_pose(*pose) @ cfg.T_base_cam(camera, float(height)), cam.intrinsics.matrix()
+    )
+    mu, mv = margin * cam.width, margin * cam.height
+    return bool(z > 0 and mu <= u < cam.width - mu and mv <= v < cam.height - mv)
 
 
 def best_torso_height(cfg: RobotConfig, camera: str, pose: Pose2D, point: np.ndarray, n: int) -> float:

@@ -322,6 +322,18 @@ def test_no_pose_is_hardware_fault(cfg):
     assert "pose" in r.message
 
 
+def test_a_floor_object_is_verified_from_farther_back_and_the_robot_returns_to_the_standoff(cfg):
+    low = (2.0, -1.5, 0.2)  # below the front camera's view from 0.6-0.7 m at every torso height
+    s = Setup(cfg, object_point=low)
+    r = s.run()
+    assert r.error_code is ErrorCode.NONE and r.verified, r.message
+    assert any("below the view" in m for _, _, m in r.events), r.events
+    x, y, _ = s.base.planar()
+    lo, hi = cfg.navigation.standoff_m
+    assert lo - 0.1 <= math.hypot(x - low[0], y - low[1]) <= hi + 0.1  # back in the band
+    check_stopped(s.base)
+
+
 def test_verification_fails_when_the_view_is_occluded(cfg):
     s = Setup(cfg, start=NEAR, view_depth=0.2)  # something right in front of the camera
     r = s.run()
