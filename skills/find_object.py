@@ -775,7 +775,10 @@ class _Run:
             xy = obj + d * away
             look = (float(xy[0]), float(xy[1]), yaw)
             h = best_torso_height(self.cfg, cam, look, point, n)
-            if inflated.values_at(xy[None])[0] != FREE or not in_front_view(self.cfg, cam, look, point, h):
+            # Well inside the image (a fifth of it): the re-query's point, the tracked camera pose and
+            # where the robot stops all differ a little from this plan (a 5 % margin still missed).
+            inside = in_front_view(self.cfg, cam, look, point, h, margin=0.2)
+            if inflated.values_at(xy[None])[0] != FREE or not inside:
                 continue
             self.enter("verify", f"the object is below the view from here: looking from {d:.2f} m")
             if not self._drive(look, explore=True):
