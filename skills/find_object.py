@@ -780,7 +780,7 @@ class _Run:
             inside = in_front_view(self.cfg, cam, look, point, h, margin=0.2)
             if inflated.values_at(xy[None])[0] != FREE or not inside:
                 continue
-            self.enter("verify", f"the object is below the view from here: looking from {d:.2f} m")
+            self.enter("verify", f"the object is out of the front view here: looking from {d:.2f} m")
             if not self._drive(look, explore=True):
                 return None
             v = self._verify(point)

@@ -327,7 +327,7 @@ def test_a_floor_object_is_verified_from_farther_back_and_the_robot_returns_to_t
     s = Setup(cfg, object_point=low)
     r = s.run()
     assert r.error_code is ErrorCode.NONE and r.verified, r.message
-    assert any("below the view" in m for _, _, m in r.events), r.events
+    assert any("out of the front view" in m for _, _, m in r.events), r.events
     x, y, _ = s.base.planar()
     lo, hi = cfg.navigation.standoff_m
     assert lo - 0.1 <= math.hypot(x - low[0], y - low[1]) <= hi + 0.1  # back in the band
