@@ -227,6 +227,7 @@ class Navigation(_Strict):
     obstacle_band_m: tuple[NonNegFloat, PosFloat]
     standoff_m: tuple[PosFloat, PosFloat]
     standoff_extra_m: NonNegFloat
+    standoff_clearance_m: NonNegFloat
     min_opacity: Annotated[float, Field(ge=0, le=1)]
     extent_sigma: PosFloat
     floor_max_z_m: NonNegFloat

@@ -9,8 +9,10 @@ sight: the raw-grid ray from the candidate to the object may cross no occupied c
 of non-free cells that holds the object itself (the object and the counter or shelf it stands on;
 the cameras look over it). Unknown cells do not block the line of sight (the arrival check looks
 again). Among the rest, poses reachable from the robot (same 8-connected free region of the inflated
-grid as the robot, or as the nearest free cell to it) win, then the shortest straight-line distance
-from the robot.
+grid as the robot, or as the nearest free cell to it) win, then poses at least
+``standoff_clearance_m`` inside the free space (a pose at the very edge of the inflation zone turns
+untraversable as soon as mapping thickens the obstacle's edge by a cell), then the nearest ring beyond
+the band, then the shortest straight-line distance from the robot.
 """
 
 from __future__ import annotations
@@ -100,8 +102,11 @@ def standoff_goal(
     cand_label = labels[rc[:, 0], rc[:, 1]]
     robot_label = _robot_region(inflated, labels, free, robot)
     unreachable = cand_label != robot_label
+    # Distance (m) from each free cell to the nearest non-free one (inflation edge or unknown).
+    clearance = cv2.distanceTransform(free.astype(np.uint8), cv2.DIST_L2, 5) * inflated.resolution
+    tight = clearance[rc[:, 0], rc[:, 1]] < nav_cfg.standoff_clearance_m
     dist = np.linalg.norm(cand[:, :2] - robot, axis=1)
-    best = np.lexsort((dist, ring, unreachable))[0]
+    best = np.lexsort((dist, ring, tight, unreachable))[0]
     x, y, yaw = cand[best]
     return float(x), float(y), float(yaw)
 

@@ -201,7 +201,7 @@ class FindObjectSettings:
     verify_torso_candidates: int = 9
     reapproach_m: float = 0.3
     verify_match_m: float = 0.4
-    verify_backoff_m: float = 1.0
+    verify_backoff_m: float = 2.0
     language_steps_per_scan: int = 400
     train_wait_s: float = 120.0
     requery_s: float = 15.0
@@ -767,27 +767,41 @@ class _Run:
         if in_front_view(self.cfg, cam, pose, point, best_torso_height(self.cfg, cam, pose, point, n)):
             return None
         _, inflated = self.world.occupancy(fresh=True)
+        backoff = self._backoff_pose(point, pose, inflated)
+        if backoff is None:
+            return None
+        d, look = backoff
+        self.enter("verify", f"the object is out of the front view here: looking from {d:.2f} m")
+        if not self._drive(look, explore=True):
+            return None
+        v = self._verify(point)
+        if v.accepted and self.result_goal is not None:
+            self.enter("navigate", f"seen from {d:.2f} m: back to the standoff")
+            self._drive(self.result_goal, explore=False)
+        return v
+
+    def _backoff_pose(
+        self, point: np.ndarray, pose: Pose2D, inflated: OccupancyGrid
+    ) -> tuple[float, Pose2D] | None:
+        """(distance from the object, pose) of the nearest free pose on the line from ``point`` (3,)
+        through the robot that has it in the front view, or None. Well inside the image first (a fifth
+        of it: the re-query's point, the tracked camera pose and where the robot stops all differ a
+        little from this plan; a 5 % margin still missed a floor object), then 5 % (a wall clock 1.85 m
+        up is a fifth inside the image only from far beyond any room)."""
+        cam, n = self.skill.camera, self.s.verify_torso_candidates
         here, obj = np.asarray(pose[:2], float), np.asarray(point[:2], float)
         d0 = float(np.linalg.norm(here - obj))
         away = (here - obj) / max(d0, 1e-6)
         yaw = math.atan2(-away[1], -away[0])
-        for d in np.arange(d0 + 0.05, d0 + self.s.verify_backoff_m + 1e-9, 0.05):
-            xy = obj + d * away
-            look = (float(xy[0]), float(xy[1]), yaw)
-            h = best_torso_height(self.cfg, cam, look, point, n)
-            # Well inside the image (a fifth of it): the re-query's point, the tracked camera pose and
-            # where the robot stops all differ a little from this plan (a 5 % margin still missed).
-            inside = in_front_view(self.cfg, cam, look, point, h, margin=0.2)
-            if inflated.values_at(xy[None])[0] != FREE or not inside:
-                continue
-            self.enter("verify", f"the object is out of the front view here: looking from {d:.2f} m")
-            if not self._drive(look, explore=True):
-                return None
-            v = self._verify(point)
-            if v.accepted and self.result_goal is not None:
-                self.enter("navigate", f"seen from {d:.2f} m: back to the standoff")
-                self._drive(self.result_goal, explore=False)
-            return v
+        dists = np.arange(d0 + 0.05, d0 + self.s.verify_backoff_m + 1e-9, 0.05)
+        xys = obj + dists[:, None] * away
+        free = inflated.values_at(xys) == FREE
+        for margin in (0.2, 0.05):
+            for d, xy, ok in zip(dists, xys, free, strict=True):
+                look = (float(xy[0]), float(xy[1]), yaw)
+                h = best_torso_height(self.cfg, cam, look, point, n)
+                if ok and in_front_view(self.cfg, cam, look, point, h, margin=margin):
+                    return float(d), look
         return None
 
     def _verify(self, point: np.ndarray) -> Verification:

@@ -334,6 +334,19 @@ def test_a_floor_object_is_verified_from_farther_back_and_the_robot_returns_to_t
     check_stopped(s.base)
 
 
+def test_a_wall_clock_above_the_view_is_verified_from_across_the_room(cfg):
+    high = (2.9, 0.0, 1.85)  # on the east wall, above the front camera's view within ~2.4 m
+    s = Setup(cfg, object_point=high)
+    r = s.run()
+    assert r.error_code is ErrorCode.NONE and r.verified, r.message
+    looks = [m for _, _, m in r.events if "looking from" in m]
+    assert looks and float(re.search(r"from (\d+\.\d+) m", looks[0]).group(1)) > 2.0, looks
+    x, y, _ = s.base.planar()
+    lo, hi = cfg.navigation.standoff_m
+    assert lo - 0.1 <= math.hypot(x - high[0], y - high[1]) <= hi + 0.1  # back in the band
+    check_stopped(s.base)
+
+
 def test_verification_fails_when_the_view_is_occluded(cfg):
     s = Setup(cfg, start=NEAR, view_depth=0.2)  # something right in front of the camera
     r = s.run()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 import pytest
 
@@ -46,6 +47,27 @@ def test_object_on_a_counter_gets_a_pose_in_front_facing_it(robot_cfg):
     assert pose is not None
     check_pose(pose, obj, inflated, nav)
     assert pose[0] > 0.65 + robot_cfg.base.footprint_radius_m - RES  # in front of the counter
+
+
+def test_prefers_a_pose_with_clearance_over_one_at_the_inflation_edge(robot_cfg):
+    nav = robot_cfg.navigation
+    raw = room()
+    fill(raw, 0.0, 1.0, 0.65, 4.0)  # counter along the west wall
+    obj = np.array([0.35, 2.5, 0.95])
+    inflated = raw.inflate(robot_cfg.base.footprint_radius_m)
+    free = (inflated.data == FREE).astype(np.uint8)
+    clearance = cv2.distanceTransform(free, cv2.DIST_L2, 5) * RES
+    robot = np.array([1.0, 0.5])  # south along the counter: the nearest band poses hug its inflation
+
+    def clearance_at(pose) -> float:
+        rc = inflated.world_to_cell(np.array(pose[:2]))
+        return float(clearance[rc[0], rc[1]])
+
+    edge = standoff_goal(inflated, raw, obj, robot, nav.model_copy(update={"standoff_clearance_m": 0.0}))
+    pose = standoff_goal(inflated, raw, obj, robot, nav)
+    assert edge is not None and pose is not None
+    assert clearance_at(edge) < nav.standoff_clearance_m <= clearance_at(pose)
+    check_pose(pose, obj, inflated, nav)
 
 
 def test_prefers_the_side_nearest_the_robot_and_reachable(robot_cfg):
@@ -131,6 +153,8 @@ def test_object_deep_on_a_wide_island_gets_the_nearest_ring_beyond_the_band(robo
     assert pose is not None
     d = math.hypot(pose[0] - obj[0], pose[1] - obj[1])
     assert nav.standoff_m[1] < d <= nav.standoff_m[1] + nav.standoff_extra_m + 1e-9
-    # The nearest ring that fits the footprint: 0.5 m to the island's edge plus the inflation.
-    assert d <= 0.5 + robot_cfg.base.footprint_radius_m + 2 * raw.resolution, d
+    # The nearest ring that fits the footprint with clearance: 0.5 m to the island's edge plus the
+    # inflation plus the clearance margin.
+    reach = 0.5 + robot_cfg.base.footprint_radius_m + nav.standoff_clearance_m
+    assert d <= reach + 2 * raw.resolution, d
     assert pose[1] < 2.0 and int(inflated.values_at(np.array(pose[:2]))) == FREE  # the robot's side
