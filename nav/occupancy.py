@@ -239,7 +239,8 @@ def _splat_group(
     inside = (m2 <= 1.0) | ((dr == 0) & (dc == 0))
     rows, cols = rc[:, 0:1] + dr, rc[:, 1:2] + dc  # (n, K)
     inside &= (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
-    np.add.at(target, (rows[inside], cols[inside]), 1)
+    flat = rows[inside] * w + cols[inside]  # bincount: ~2x faster than np.add.at here
+    target += np.bincount(flat, minlength=h * w).reshape(h, w).astype(target.dtype)
 
 
 def grid_from_gaussians(

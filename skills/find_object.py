@@ -488,9 +488,10 @@ class _Run:
                     gain = coverage_gain(
                         raw, np.array(self.scanned_from, float), range_m=self.s.look_range_m
                     ) * raw.resolution**2  # fmt: skip
+                    reachable = self._reachable(inflated)
                     options = {
-                        "frontier": self._next_frontier(raw, inflated, gain),
-                        "viewpoint": self._next_viewpoint(inflated, gain),
+                        "frontier": self._next_frontier(raw, inflated, reachable, gain),
+                        "viewpoint": self._next_viewpoint(inflated, reachable, gain),
                     }
                 options = {k: t for k, t in options.items() if t is not None}
                 if not options:
@@ -501,7 +502,7 @@ class _Run:
                 self.enter("scan", f"exploring {what} {stops + 1} at ({goal_xy[0]:.2f}, {goal_xy[1]:.2f})")
                 self.visited.append(goal_xy if kind == "viewpoint" else look_xy)
                 yaw = math.atan2(look_xy[1] - goal_xy[1], look_xy[0] - goal_xy[0])
-                if not self._drive((float(goal_xy[0]), float(goal_xy[1]), yaw), explore=True):
+                if not self._drive((float(goal_xy[0]), float(goal_xy[1]), yaw), optional=True, phase="scan"):
                     self.enter(
                         "scan",
                         f"skipped {what} at ({goal_xy[0]:.2f}, {goal_xy[1]:.2f}): {self.drive_failure}",
@@ -616,11 +617,12 @@ class _Run:
         return np.linalg.norm(np.asarray(xy, float)[..., None, :] - seen, axis=-1).min(axis=-1)
 
     def _next_frontier(
-        self, raw: OccupancyGrid, inflated: OccupancyGrid, gain: np.ndarray
+        self, raw: OccupancyGrid, inflated: OccupancyGrid, reachable: np.ndarray, gain: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, float] | None:
         """(free cell centre (2,) near it, frontier centroid (2,), value) of the unvisited frontier whose
         free cell has the highest coverage ``gain`` (m^2 of unseen surface in range, per cell of
-        ``raw``); None if none. raw / inflated: the world model's occupancy grids."""
+        ``raw``); None if none. raw / inflated: the world model's occupancy grids; reachable: (H, W)
+        bool, :meth:`_reachable` of ``inflated``."""
         frontiers = find_frontiers(raw, min_size_cells=self.cfg.navigation.frontier_min_cells)
         # A frontier lying wholly in the blind ring around a scan position (floor below the cameras)
         # cannot be seen by turning there again: skip it.
@@ -641,7 +643,6 @@ class _Run:
         ]
         # Only frontiers whose free cell the robot can reach: one walled off by the map as it stands
         # would cost a failed plan each (and a map that fragments used up every try that way).
-        reachable = self._reachable(inflated)
         targets = replace(inflated, data=np.where(reachable, FREE, OCCUPIED).astype(inflated.data.dtype))
         best = None
         for f in fresh:
@@ -668,15 +669,15 @@ class _Run:
         return (labels == labels[rc[0], rc[1]]) & (inflated.data == FREE)
 
     def _next_viewpoint(
-        self, inflated: OccupancyGrid, gain: np.ndarray
+        self, inflated: OccupancyGrid, reachable: np.ndarray, gain: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, float] | None:
         """(free cell centre (2,), a point 1 m beyond it along the way there, value) of the free cell
         reachable from the robot, at least ``viewpoint_spacing_m`` from every scan position and tried
         stop, with the highest coverage ``gain`` (m^2 of unseen surface within ``look_range_m``, per
         cell of the grid), if that is at least ``min_view_gain_m2``; else None. inflated: the world
-        model's inflated occupancy grid."""
+        model's inflated occupancy grid; reachable: (H, W) bool, :meth:`_reachable` of it."""
         here = np.asarray(self.pose()[:2], float)
-        free = np.argwhere(self._reachable(inflated))
+        free = np.argwhere(reachable)
         if len(free) == 0:
             return None
         centres = inflated.cell_to_world(free)
@@ -708,7 +709,7 @@ class _Run:
                 )
             self.result_goal = (float(goal[0]), float(goal[1]), float(goal[2]))
             try:
-                self._drive(self.result_goal, explore=False)
+                self._drive(self.result_goal)
                 return
             except _Stop as stop:
                 if stop.code not in _PLAN_CODES or attempt == self.s.approach_attempts - 1:
@@ -719,9 +720,10 @@ class _Run:
                 point = newer
                 self.result_point = point
 
-    def _drive(self, goal: Pose2D, *, explore: bool) -> bool:
-        """Drive to ``goal``; exploring, a goal that cannot be planned to returns False instead of
-        ending the run (cancel, timeout and faults always end it)."""
+    def _drive(self, goal: Pose2D, *, optional: bool = False, phase: str | None = None) -> bool:
+        """Drive to ``goal``. An ``optional`` goal (an exploration stop, a back-off pose) that cannot be
+        planned to returns False instead of ending the run (cancel, timeout and faults always end it).
+        ``phase`` reports the drive's planning and driving as that phase (default: plan, navigate)."""
         outcome = drive_to(
             self.skill.follower,
             self.world,
@@ -730,14 +732,14 @@ class _Run:
             timeout_s=self.remaining_s(),
             max_replans=self.s.max_replans,
             plan_time_limit_s=self.s.plan_time_limit_s,
-            on_phase=lambda phase, msg: self.enter("scan" if explore else phase, msg),
+            on_phase=lambda step, msg: self.enter(phase or step, msg),
             on_progress=self._on_nav_progress,
         )
         if outcome.path is not None:
             self.skill.last_path = outcome.path
         if outcome.code is ErrorCode.NONE:
             return True
-        if explore and outcome.code in _PLAN_CODES:
+        if optional and outcome.code in _PLAN_CODES:
             self.drive_failure = f"{outcome.code.name}: {outcome.message}"
             return False
         raise _Stop(outcome.code, outcome.message)
@@ -772,12 +774,12 @@ class _Run:
             return None
         d, look = backoff
         self.enter("verify", f"the object is out of the front view here: looking from {d:.2f} m")
-        if not self._drive(look, explore=True):
+        if not self._drive(look, optional=True, phase="verify"):
             return None
         v = self._verify(point)
         if v.accepted and self.result_goal is not None:
             self.enter("navigate", f"seen from {d:.2f} m: back to the standoff")
-            self._drive(self.result_goal, explore=False)
+            self._drive(self.result_goal)
         return v
 
     def _backoff_pose(

@@ -229,6 +229,26 @@ def test_a_frontier_the_robot_cannot_reach_is_not_tried(cfg):
     assert any(m.startswith("exploring frontier") for _, _, m in r.events), r.events
 
 
+def test_a_frontier_walled_off_on_the_way_is_skipped_with_the_reason(cfg):
+    only_frontiers = replace(ONE_TURN, max_frontiers=2, min_view_gain_m2=1e9)
+    s = Setup(cfg, start=(-2.5, 0.0, 0.0), visible=lambda w: False, settings=only_frontiers)
+    s.room.set_known((-3.5, -3.5, 0.0, 3.5))  # a frontier at x = 0
+    walled: list[bool] = []
+
+    def wall_off(pose):  # once the robot heads for the frontier, a wall closes the room in front of it
+        if not walled and pose[0] > -2.3:
+            s.room.add_box((-1.0, -3.5, -0.9, 3.5))
+            walled.append(True)
+
+    s.world.on_pose = wall_off
+    r = s.run(explore_if_not_found=True, timeout_s=60.0)
+    assert walled, "the wall was never placed"
+    skipped = [m for _, _, m in r.events if m.startswith("skipped frontier")]
+    assert skipped and any(code in skipped[0] for code in ("NO_VALID_PATH", "GOAL_OCCUPIED")), r.events
+    assert r.error_code is ErrorCode.NOT_FOUND and "after 0 exploration stops" in r.message, r.message
+    check_stopped(s.base)
+
+
 def test_goal_occupied_when_no_free_standoff(cfg):
     s = Setup(cfg)
     s.room.add_box((1.0, -0.2, 3.0, 3.0))  # the object sits deep inside a large obstacle
