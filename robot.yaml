@@ -101,7 +101,8 @@ navigation:
   grid_resolution_m: 0.05
   obstacle_band_m: [0.10, 1.80]
   standoff_m: [0.60, 0.70]
-  standoff_extra_m: 0.25       # no free pose in standoff_m (object deep on a wide surface): try this much farther
+  standoff_extra_m: 0.60       # no free pose in standoff_m (object deep on a wide surface, a toy on a sofa
+                               # behind a coffee table): try the nearest ring up to this much farther
   standoff_clearance_m: 0.10   # prefer standoffs this far inside the free space: one at the inflation edge
                                # turned occupied on a replan as mapping thickened a desk's edge
   min_opacity: 0.5             # Gaussians below this opacity (floaters) leave the grid alone

@@ -99,6 +99,12 @@ class OccupancyGrid:
         out[inside] = self.data[rc[inside][:, 0], rc[inside][:, 1]]
         return out
 
+    def clearance(self) -> np.ndarray:
+        """(H, W) float: distance (m) from each FREE cell's centre to the nearest non-free cell's
+        (occupied or unknown; 0 on non-free cells). Cells beyond the grid's edge count as free."""
+        free = (self.data == FREE).astype(np.uint8)
+        return cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * self.resolution
+
     def inflate(self, radius_m: float) -> OccupancyGrid:
         """A copy where every known cell whose centre lies within ``radius_m`` of an occupied cell's
         centre is occupied (the robot's centre may not go there). Unknown cells stay unknown."""

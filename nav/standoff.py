@@ -102,9 +102,7 @@ def standoff_goal(
     cand_label = labels[rc[:, 0], rc[:, 1]]
     robot_label = _robot_region(inflated, labels, free, robot)
     unreachable = cand_label != robot_label
-    # Distance (m) from each free cell to the nearest non-free one (inflation edge or unknown).
-    clearance = cv2.distanceTransform(free.astype(np.uint8), cv2.DIST_L2, 5) * inflated.resolution
-    tight = clearance[rc[:, 0], rc[:, 1]] < nav_cfg.standoff_clearance_m
+    tight = inflated.clearance()[rc[:, 0], rc[:, 1]] < nav_cfg.standoff_clearance_m
     dist = np.linalg.norm(cand[:, :2] - robot, axis=1)
     best = np.lexsort((dist, ring, tight, unreachable))[0]
     x, y, yaw = cand[best]

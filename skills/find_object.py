@@ -176,9 +176,11 @@ class FindObjectSettings:
     re-queried object point for the peak to count as seeing it.
     language_steps_per_scan / train_wait_s / requery_s: after the first scan the robot stands still
     and lets the language field train (full CPU) until it has taken this many more steps or
-    ``train_wait_s`` passed (after an exploration scan: ``3 * requery_s``), querying every ``requery_s``
-    and moving on as soon as the object is found (an online field answers only after it has trained;
-    on a CPU a scan alone is too short).
+    ``train_wait_s`` passed, querying every ``requery_s`` and moving on as soon as the object is found
+    (an online field answers only after it has trained; on a CPU a scan alone is too short).
+    crop_wait_s: after an exploration stop's scan, how long to wait for the scan's keyframes' crop
+    pyramids before the one query there (the field's share after the first wait is small on a CPU,
+    while a stop's waits were half its time: stops are what find small objects).
     """
 
     scan_omega: float = 0.4
@@ -188,7 +190,7 @@ class FindObjectSettings:
     look_range_m: float = 3.0
     min_view_gain_m2: float = 0.5
     lookout_score: float = 0.25
-    lookout_m: float = 1.5
+    lookout_m: float = 1.0
     give_up_steps: int = 150
     max_replans: int = 4
     approach_attempts: int = 3
@@ -205,6 +207,7 @@ class FindObjectSettings:
     language_steps_per_scan: int = 400
     train_wait_s: float = 120.0
     requery_s: float = 15.0
+    crop_wait_s: float = 15.0
     progress_period_s: float = 1.0
 
 
@@ -510,7 +513,7 @@ class _Run:
                     continue
                 stops += 1
                 self._scan((None,))
-                point = self._train_and_localize(final=False, wait_s=3 * self.s.requery_s)
+                point = self._localize_after_stop()
                 if point is not None:
                     return point
         except _Stop as stop:  # the time ran out while searching: the answer is "not found"
@@ -573,6 +576,18 @@ class _Run:
                     time.sleep(0.5)
         finally:
             self.world.set_training_duty(None)
+
+    def _localize_after_stop(self) -> np.ndarray | None:
+        """:meth:`_localize` once the scan's keyframes have their crop pyramids (or ``crop_wait_s``
+        passed); the field keeps training all the while."""
+        t_end = time.monotonic() + self.s.crop_wait_s
+        pending = self.world.stats().crops_pending
+        if pending:
+            self.enter("localize", f"embedding the crops of {pending} keyframe(s)")
+        while (self.world.stats().crops_pending or 0) > 0 and time.monotonic() < t_end:
+            self.check()
+            time.sleep(0.25)
+        return self._localize(final=False)
 
     def _localize(self, *, final: bool) -> np.ndarray | None:
         """The object point (3,) when found; None (or NOT_FOUND when ``final``) otherwise."""
@@ -657,8 +672,11 @@ class _Run:
         return best
 
     def _reachable(self, inflated: OccupancyGrid) -> np.ndarray:
-        """(H, W) bool: the FREE cells of ``inflated`` in the robot's free region, as the planner sees
-        it (the blind zone around the robot opened); all False when the robot has no free cell near."""
+        """(H, W) bool: exploration targets, the FREE cells of ``inflated`` in the robot's free region
+        as the planner sees it (the blind zone around the robot opened), keeping only those at least
+        ``navigation.standoff_clearance_m`` inside the free space when there are any (a target at the
+        inflation edge turned untraversable on the first replan); all False when the robot has no
+        free cell near."""
         here = np.asarray(self.pose()[:2], float)
         opened = open_blind_zone(inflated, here, self.cfg.navigation.blind_radius_m)
         labels, _ = ndimage.label(opened.data == FREE)
@@ -666,7 +684,10 @@ class _Run:
         if start is None:
             return np.zeros(inflated.shape, bool)
         rc = opened.world_to_cell(start)
-        return (labels == labels[rc[0], rc[1]]) & (inflated.data == FREE)
+        free = inflated.data == FREE
+        region = (labels == labels[rc[0], rc[1]]) & free
+        roomy = region & (inflated.clearance() >= self.cfg.navigation.standoff_clearance_m)
+        return roomy if roomy.any() else region
 
     def _next_viewpoint(
         self, inflated: OccupancyGrid, reachable: np.ndarray, gain: np.ndarray
@@ -701,10 +722,13 @@ class _Run:
             x, y, _ = self.pose()
             goal = standoff_goal(inflated, raw, point, np.array([x, y]), self.nav_cfg)
             if goal is None:
-                lo, hi = self.nav_cfg.standoff_m
+                lo, far = (
+                    self.nav_cfg.standoff_m[0],
+                    self.nav_cfg.standoff_m[1] + self.nav_cfg.standoff_extra_m,
+                )
                 raise _Stop(
                     ErrorCode.GOAL_OCCUPIED,
-                    f"no free pose with line of sight {lo:.2f}-{hi:.2f} m from the object at "
+                    f"no free pose with line of sight {lo:.2f}-{far:.2f} m from the object at "
                     f"{np.round(point, 2).tolist()}",
                 )
             self.result_goal = (float(goal[0]), float(goal[1]), float(goal[2]))

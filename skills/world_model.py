@@ -97,6 +97,7 @@ class WorldStats:
     training_steps: int = 0
     capture_hz: float | None = None
     language_steps: int | None = None  # None: this world model has no language field
+    crops_pending: int | None = None  # keyframes waiting for their crop pyramid (None: no language)
 
 
 @dataclass(frozen=True)
@@ -343,6 +344,7 @@ class WorldModel:
             training_steps=st.training_steps,
             capture_hz=rate,
             language_steps=self.language.step_count,
+            crops_pending=self.language.pyramid.pending(),
         )
 
     def set_training_duty(self, duty: float | None) -> None:

@@ -235,6 +235,7 @@ class FakeWorldModel:
     a candidate of that score when ``missing_candidate``). ``on_pose``:
     called with the pose on each occupancy() call (tests reveal map parts or add obstacles there).
     ``view_depth``: the front camera's depth image value (m) for verification (small = occluded).
+    ``crops_pending``: stats()'s count of keyframes waiting for their crop pyramid (tests set it).
     """
 
     def __init__(
@@ -265,6 +266,7 @@ class FakeWorldModel:
         self.queries: list[str] = []
         self.plans_seen = 0
         self.frames = 0
+        self.crops_pending: Callable[[], int] = lambda: 0
 
     # lifecycle
     def start(self) -> None:
@@ -310,7 +312,11 @@ class FakeWorldModel:
     def stats(self) -> WorldStats:
         self.frames += 1
         return WorldStats(
-            frames=self.frames, keyframes=self.frames // 3, gaussians=100 * self.frames, psnr=20.0
+            frames=self.frames,
+            keyframes=self.frames // 3,
+            gaussians=100 * self.frames,
+            psnr=20.0,
+            crops_pending=self.crops_pending(),
         )
 
     def latest_view(self, camera: str) -> View:

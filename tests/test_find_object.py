@@ -200,6 +200,28 @@ def test_a_promising_candidate_gets_a_closer_look_first_a_weak_one_does_not(cfg,
     assert math.dist(xy, OBJECT[:2]) == pytest.approx(ONE_TURN.lookout_m, abs=0.35)
 
 
+def test_an_exploration_stop_queries_once_the_scans_crops_are_embedded(cfg):
+    # At the stop (a closer look at a candidate) the object is recognised only once the crop pyramids
+    # of the stop's scan are embedded, a few seconds after the scan turn began.
+    ready = [math.inf]
+
+    def near(w) -> bool:
+        return math.dist(w.base.pose[:2], OBJECT[:2]) < 2.0 and time.monotonic() >= ready[0]
+
+    s = Setup(cfg, start=(-2.5, -2.5, 0.0), visible=near, settings=ONE_TURN, missing_candidate=True)
+    s.world.crops_pending = lambda: int(time.monotonic() < ready[0] < math.inf)
+
+    def crops_arrive(p: Progress) -> None:
+        if p.message == "scanning" and ready[0] == math.inf:  # the stop's scan (the first has a height)
+            ready[0] = time.monotonic() + 5.0
+
+    s.hooks.append(crops_arrive)
+    r = s.run(timeout_s=120.0)
+    assert r.error_code is ErrorCode.NONE, r.message
+    assert len({e.message for e in s.events if e.message.startswith("exploring")}) == 1, s.events
+    assert any(e.message.startswith("embedding the crops of 1 keyframe") for e in s.events)
+
+
 def test_explores_a_frontier_when_the_scan_does_not_find_it(cfg):
     s = Setup(cfg, start=(-1.0, 0.0, 0.0), visible=lambda w: bool(w.room.known.all()), settings=ONE_TURN)
     s.room.set_known((-3.5, -3.5, 0.0, 3.5))  # the right half is unknown: a frontier at x = 0
@@ -251,7 +273,7 @@ def test_a_frontier_walled_off_on_the_way_is_skipped_with_the_reason(cfg):
 
 def test_goal_occupied_when_no_free_standoff(cfg):
     s = Setup(cfg)
-    s.room.add_box((1.0, -0.2, 3.0, 3.0))  # the object sits deep inside a large obstacle
+    s.room.add_box((0.5, -0.7, 3.0, 3.0))  # the object sits deep inside a large obstacle (1.5 m)
     r = s.run()
     assert r.error_code is ErrorCode.GOAL_OCCUPIED, r.message
     assert r.goal_pose is None

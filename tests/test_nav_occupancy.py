@@ -170,6 +170,17 @@ def test_inflation_grows_obstacles_by_the_radius_and_keeps_unknown():
     assert (inf2.data[:, :5] == UNKNOWN).all() and inf2.data[10, 7] == OCCUPIED
 
 
+def test_clearance_is_the_distance_to_the_nearest_non_free_cell():
+    data = np.full((9, 9), FREE, np.int8)
+    data[4, 0] = OCCUPIED
+    data[0, 8] = UNKNOWN  # unknown space is no place to stand either
+    c = OccupancyGrid(data, 0.05, (0.0, 0.0)).clearance()
+    assert c[4, 0] == 0.0 and c[0, 8] == 0.0
+    assert c[4, 1] == pytest.approx(0.05) and c[4, 3] == pytest.approx(0.15)
+    assert c[1, 8] == pytest.approx(0.05) and c[0, 5] == pytest.approx(0.15)
+    assert c[8, 8] == pytest.approx(0.4, abs=0.01)  # the grid's edge is not an obstacle
+
+
 def test_nav2_export_round_trips_and_follows_the_map_server_format(tmp_path):
     rng = np.random.default_rng(3)
     data = rng.choice(np.array([UNKNOWN, FREE, OCCUPIED], np.int8), size=(23, 37))

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
 import pytest
 
@@ -55,8 +54,7 @@ def test_prefers_a_pose_with_clearance_over_one_at_the_inflation_edge(robot_cfg)
     fill(raw, 0.0, 1.0, 0.65, 4.0)  # counter along the west wall
     obj = np.array([0.35, 2.5, 0.95])
     inflated = raw.inflate(robot_cfg.base.footprint_radius_m)
-    free = (inflated.data == FREE).astype(np.uint8)
-    clearance = cv2.distanceTransform(free, cv2.DIST_L2, 5) * RES
+    clearance = inflated.clearance()
     robot = np.array([1.0, 0.5])  # south along the counter: the nearest band poses hug its inflation
 
     def clearance_at(pose) -> float:
@@ -118,7 +116,7 @@ def test_line_of_sight_ignores_the_objects_own_cells_but_not_a_wall(robot_cfg):
 def test_none_when_the_object_is_boxed_in(robot_cfg):
     nav = robot_cfg.navigation
     raw = room()
-    fill(raw, 2.0, 1.5, 4.0, 3.5)  # a 2 m block: every ring pose at 0.6-0.7 m lies inside it
+    fill(raw, 1.6, 1.1, 4.4, 3.9)  # a 2.8 m block: the farthest ring (1.3 m) fits no footprint either
     inflated = raw.inflate(robot_cfg.base.footprint_radius_m)
     assert standoff_goal(inflated, raw, np.array([3.0, 2.5, 0.9]), np.array([0.5, 0.5]), nav) is None
     with pytest.raises(ValueError, match="finite"):
