@@ -27,6 +27,7 @@ import threading
 from bisect import bisect_left
 from collections import Counter, deque
 from dataclasses import dataclass, field
+from operator import attrgetter
 
 import cv2
 import numpy as np
@@ -107,6 +108,7 @@ class _Keyframe:
 
 
 _MAX_ODOMETRY = 8192  # buffered wheel readings (minutes at the feed rate)
+_STAMP = attrgetter("stamp")
 
 
 class Tracker:
@@ -154,21 +156,20 @@ class Tracker:
         """T_odom_base (4, 4) at ``stamp``: interpolated between the buffered readings around it, or
         extrapolated with the nearest reading's (v, omega) up to ``max_odometry_gap_s`` beyond them
         (wheel readings may arrive slower than, and before, the frames). None when not covered."""
-        with self._odo_lock:
-            odo = list(self._odo)
-        if not odo:
+        with self._odo_lock:  # the two readings around the stamp (no copy of the buffer)
+            i = bisect_left(self._odo, stamp, key=_STAMP)
+            a = self._odo[i - 1] if i > 0 else None
+            b = self._odo[i] if i < len(self._odo) else None
+        if a is None and b is None:
             return None
-        stamps = [o.stamp for o in odo]
-        i = bisect_left(stamps, stamp)
         gap = self.settings.max_odometry_gap_s
-        if 0 < i < len(stamps):
-            a, b = odo[i - 1], odo[i]
+        if a is not None and b is not None:
             if b.stamp - a.stamp > 2 * gap:
                 return None
             w = (stamp - a.stamp) / (b.stamp - a.stamp)
             dyaw = np.arctan2(np.sin(b.yaw - a.yaw), np.cos(b.yaw - a.yaw))
             return planar_pose(a.x + w * (b.x - a.x), a.y + w * (b.y - a.y), a.yaw + w * dyaw)
-        o = odo[0] if i == 0 else odo[-1]
+        o = b if a is None else a
         dt = stamp - o.stamp
         if abs(dt) > gap:
             return None
@@ -182,8 +183,7 @@ class Tracker:
         reference) stamp, keeping one earlier reading to interpolate from."""
         assert self._kf is not None
         with self._odo_lock:
-            stamps = [o.stamp for o in self._odo]
-            keep_from = max(bisect_left(stamps, self._kf.stamp) - 1, 0)
+            keep_from = max(bisect_left(self._odo, self._kf.stamp, key=_STAMP) - 1, 0)
             del self._odo[:keep_from]
 
     # --- frames ---------------------------------------------------------------------------------
