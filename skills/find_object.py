@@ -174,6 +174,8 @@ class FindObjectSettings:
     that is below (or above) the front camera's view there at every torso height;
     verify_match_m: how close the 3D point under the front view's relevancy peak must be to the
     re-queried object point for the peak to count as seeing it.
+    reface_deg: after an accepted verification the robot turns to face the re-queried point when its
+    heading is more than this off.
     language_steps_per_scan / train_wait_s / requery_s: after the first scan the robot stands still
     and lets the language field train (full CPU) until it has taken this many more steps or
     ``train_wait_s`` passed, querying every ``requery_s`` and moving on as soon as the object is found
@@ -204,6 +206,7 @@ class FindObjectSettings:
     reapproach_m: float = 0.3
     verify_match_m: float = 0.4
     verify_backoff_m: float = 2.0
+    reface_deg: float = 10.0
     language_steps_per_scan: int = 400
     train_wait_s: float = 120.0
     requery_s: float = 15.0
@@ -453,6 +456,8 @@ class _Run:
                 v = self._verify(point)
             self.skill.last_verification = v
             if v.accepted:
+                if v.point is not None:
+                    self._face(v.point)
                 return True
             moved = v.point is not None and np.linalg.norm(v.point - point) > self.s.reapproach_m
             if attempt == 0 and moved:
@@ -782,6 +787,30 @@ class _Run:
         if code is not ErrorCode.NONE:
             self.check()
             raise _Stop(code, message)
+
+    def _face(self, point: np.ndarray) -> None:
+        """Turn in place to face ``point`` (3,) when the heading is more than ``reface_deg`` off: the
+        verification's re-query, made with the close views from the standoff, places the object better
+        than the point the standoff was planned for (a first aid kit's point 0.28 m off left the
+        robot 23 degrees off its centre)."""
+        x, y, yaw = self.pose()
+        err = math.remainder(math.atan2(point[1] - y, point[0] - x) - yaw, 2 * math.pi)
+        if abs(err) <= math.radians(self.s.reface_deg):
+            return
+        self.enter("verify", f"turning {math.degrees(err):.0f} deg to face the object")
+        result = rotate_in_place(
+            self.skill.base,
+            self.world.base_pose,
+            err,
+            self.s.scan_omega,
+            cfg=self.cfg,
+            cancel=self.cancel,
+            timeout_s=min(15.0, self.remaining_s()),
+        )
+        code = _FOLLOW_CODES.get(result.status, ErrorCode.NO_VALID_PATH)
+        if code is not ErrorCode.NONE:
+            self.check()
+            raise _Stop(code, f"turning to face the object: {result.status.lower()}: {result.message}")
 
     def _verify_from_farther(self, point: np.ndarray) -> Verification | None:
         """An object too low (or high) for the front camera at the standoff, at any torso height, is

@@ -389,6 +389,27 @@ def test_a_wall_clock_above_the_view_is_verified_from_across_the_room(cfg):
     check_stopped(s.base)
 
 
+def test_the_robot_turns_to_face_the_point_the_verification_found(cfg):
+    s = Setup(cfg)
+    moved: list[np.ndarray] = []
+
+    def refine_near_the_goal(pose):  # from close by the map places the object 0.2 m to one side
+        d = np.asarray(OBJECT[:2]) - np.asarray(pose[:2])
+        if not moved and np.linalg.norm(d) < 1.5:
+            side = np.array([-d[1], d[0]]) / np.linalg.norm(d)
+            moved.append(np.array([*(np.asarray(OBJECT[:2]) + 0.2 * side), OBJECT[2]]))
+            s.world.object_point = moved[0]
+
+    s.world.on_pose = refine_near_the_goal
+    r = s.run()
+    assert moved and r.error_code is ErrorCode.NONE and r.verified, r.message
+    assert any("to face the object" in m for _, _, m in r.events), r.events
+    x, y, yaw = s.base.planar()
+    to_point = math.atan2(moved[0][1] - y, moved[0][0] - x)
+    assert abs(math.remainder(to_point - yaw, 2 * math.pi)) < math.radians(SETTINGS.reface_deg)
+    check_stopped(s.base)
+
+
 def test_verification_fails_when_the_view_is_occluded(cfg):
     s = Setup(cfg, start=NEAR, view_depth=0.2)  # something right in front of the camera
     r = s.run()
