@@ -161,7 +161,9 @@ class FindObjectSettings:
     closer look: the next stop is a free cell ``lookout_m`` from it, before any other stop.
     give_up_steps: when exploring is allowed, stop waiting for the field after a scan once it has
     taken this many steps: a closer look at a candidate (the crop evidence finds one within seconds)
-    or another stop pays more than waiting for the field to learn a far, small object.
+    or another stop pays more than waiting for the field to learn a far, small object; and the crop
+    evidence gives what one place alone saw at most half its score, so after the first scan only the
+    field could answer at once.
     max_replans: replans after BLOCKED per approach.
     approach_attempts: standoff goals tried per approach when the one chosen becomes occupied or
     unreachable on the way (the map near the object improves as the robot comes closer).
@@ -193,7 +195,7 @@ class FindObjectSettings:
     min_view_gain_m2: float = 0.5
     lookout_score: float = 0.25
     lookout_m: float = 1.0
-    give_up_steps: int = 150
+    give_up_steps: int = 60
     max_replans: int = 4
     approach_attempts: int = 3
     plan_time_limit_s: float = 1.0
