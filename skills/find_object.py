@@ -333,6 +333,8 @@ class _Run:
         self.visited: list[np.ndarray] = []  # frontier centroids and viewpoints tried
         self.scanned_from: list[np.ndarray] = []  # (x, y) of every scan
         self.candidates: list = []  # the last query's candidates (point (3,), score), best first
+        self.rejected: list[np.ndarray] = []  # found points (3,) that close views did not confirm
+        self.stops = 0  # exploration stops made
         self.drive_failure = ""  # why the last exploring drive could not start
         nav = self.cfg.navigation
         if goal.standoff_m is not None:  # a requested standoff: keep the band's width around it
@@ -449,7 +451,8 @@ class _Run:
         point = None if self.world.stats().gaussians == 0 else self._localize(final=False)
         if point is None:
             point = self._scan_and_explore()
-        for attempt in range(2):  # one re-approach when verification moves the object
+        reapproached = False  # one re-approach when verification moves the object
+        while True:
             self.result_point = point
             self._approach(point)
             self.enter("verify", f"checking {self.goal.query!r} in the front camera")
@@ -462,11 +465,17 @@ class _Run:
                     self._face(v.point)
                 return True
             moved = v.point is not None and np.linalg.norm(v.point - point) > self.s.reapproach_m
-            if attempt == 0 and moved:
-                point = v.point
+            if not reapproached and moved:
+                point, reapproached = v.point, True
+                continue
+            if v.point is None and self.goal.explore_if_not_found:
+                # With the views from close by the map no longer finds it there: a match from afar
+                # that was something else. Search on (the exploration budget carries over).
+                self.rejected.append(np.asarray(point, float))
+                self.enter("scan", f"not confirmed from close by ({v.reason}): searching on")
+                point, reapproached = self._explore(), False
                 continue
             raise _Stop(ErrorCode.VERIFICATION_FAILED, f"verification failed: {v.reason}")
-        raise AssertionError("unreachable")
 
     def _wait_for_pose(self) -> None:
         t_end = time.monotonic() + self.s.grid_wait_s
@@ -484,10 +493,14 @@ class _Run:
         point = self._train_and_localize(final=not self.goal.explore_if_not_found, wait_s=self.s.train_wait_s)
         if point is not None:
             return point
+        return self._explore()
+
+    def _explore(self) -> np.ndarray:
+        """Exploration stops until the object is found (its point (3,)); NOT_FOUND when the stops
+        (``max_frontiers`` per run) or the time run out."""
         try:
-            stops = 0
             for _ in range(3 * self.s.max_frontiers):  # targets that cannot be reached do not count as stops
-                if stops >= self.s.max_frontiers:
+                if self.stops >= self.s.max_frontiers:
                     break
                 # A promising candidate is looked at from closer first; otherwise the stop that brings
                 # the most unseen surface within recognition range (a frontier's or a viewpoint's).
@@ -509,16 +522,14 @@ class _Run:
                 kind = max(options, key=lambda k: options[k][2])
                 goal_xy, look_xy, value = options[kind]
                 what = f"a closer look at a candidate (score {value:.2f})" if kind == "candidate" else kind
-                self.enter("scan", f"exploring {what} {stops + 1} at ({goal_xy[0]:.2f}, {goal_xy[1]:.2f})")
+                where = f"({goal_xy[0]:.2f}, {goal_xy[1]:.2f})"
+                self.enter("scan", f"exploring {what} {self.stops + 1} at {where}")
                 self.visited.append(goal_xy if kind == "viewpoint" else look_xy)
                 yaw = math.atan2(look_xy[1] - goal_xy[1], look_xy[0] - goal_xy[0])
                 if not self._drive((float(goal_xy[0]), float(goal_xy[1]), yaw), optional=True, phase="scan"):
-                    self.enter(
-                        "scan",
-                        f"skipped {what} at ({goal_xy[0]:.2f}, {goal_xy[1]:.2f}): {self.drive_failure}",
-                    )
+                    self.enter("scan", f"skipped {what} at {where}: {self.drive_failure}")
                     continue
-                stops += 1
+                self.stops += 1
                 self._scan((None,))
                 point = self._localize_after_stop()
                 if point is not None:
@@ -526,17 +537,16 @@ class _Run:
         except _Stop as stop:  # the time ran out while searching: the answer is "not found"
             if stop.code is not ErrorCode.TIMEOUT:
                 raise
-            raise self._not_found(f"before the time limit ({stops} exploration stops)") from None
-        raise self._not_found(f"after {stops} exploration stops")
+            raise self._not_found(f"before the time limit ({self.stops} exploration stops)") from None
+        raise self._not_found(f"after {self.stops} exploration stops")
 
     def _not_found(self, when: str) -> _Stop:
         """The NOT_FOUND stop, saying ``when`` and the best relevancy seen against the threshold."""
         best = "none" if self.best_score is None else f"{self.best_score:.2f}"
-        return _Stop(
-            ErrorCode.NOT_FOUND,
-            f"{self.goal.query!r} not found {when}: best relevancy {best} < threshold "
-            f"{self.cfg.language.found_threshold}",
-        )
+        why = f"best relevancy {best} < threshold {self.cfg.language.found_threshold}"
+        if self.rejected:
+            why = f"{len(self.rejected)} match(es) scoring up to {best} not confirmed from close by"
+        return _Stop(ErrorCode.NOT_FOUND, f"{self.goal.query!r} not found {when}: {why}")
 
     def _scan(self, heights: tuple[float | None, ...]) -> None:
         self.check()
@@ -602,7 +612,10 @@ class _Run:
         self.enter("localize", f"querying the map for {self.goal.query!r}")
         q = self.world.query(self.goal.query)
         self.best_score = q.score if self.best_score is None else max(self.best_score, q.score)
-        self.candidates = list(q.candidates)
+        self.candidates = [c for c in q.candidates if not self._was_rejected(c.point)]
+        if q.found and q.point is not None and self._was_rejected(q.point):  # the next match, if any
+            best = next((c for c in self.candidates if c.score >= self.cfg.language.found_threshold), None)
+            q = replace(q, found=best is not None, point=None if best is None else best.point)
         if q.found and q.point is not None:
             self.message = (
                 f"found {self.goal.query!r} at {np.round(q.point, 2).tolist()} (score {q.score:.2f})"
@@ -612,6 +625,11 @@ class _Run:
         if final:
             raise self._not_found("in the map")
         return None
+
+    def _was_rejected(self, point: np.ndarray) -> bool:
+        """Is ``point`` (3,) within ``verify_match_m`` of a match that close views did not confirm?"""
+        p = np.asarray(point, float)
+        return any(np.linalg.norm(p - r) <= self.s.verify_match_m for r in self.rejected)
 
     def _next_lookout(self, inflated: OccupancyGrid) -> tuple[np.ndarray, np.ndarray, float] | None:
         """(free cell (2,) ``lookout_m`` from it, candidate xy (2,), score) of the best candidate of the

@@ -109,7 +109,21 @@ def test_views_from_one_place_score_a_fraction_of_views_from_several():
     assert one_place.views == spread.views == 3
     cfg = EvidenceConfig()
     assert one_place.score == pytest.approx(spread.score / cfg.min_viewpoints, rel=0.05)
-    assert count_places(np.array([[0, 0, 0], [0.4, 0, 0], [0.6, 0, 0], [0.9, 0, 0]]), 0.5) == 2
+    assert count_places(np.array([[0, 0], [0.4, 0], [0.6, 0], [0.9, 0]]), 0.5) == 2
+
+
+def test_places_are_counted_in_the_floor_plane():
+    # Keyframes 0.6 m apart along the world z axis only (up, for a robot: torso heights of one scan).
+    ev = CropEvidence(FakeEncoder(), ["object", "things"])
+    poses = {}
+    for i, tz in enumerate((0.0, 0.3, 0.6)):
+        ev.add(i, _pyramid([_pixel(MUG_AT, 0.0)]), np.full((H, W), DEPTH - tz, np.float32), K)
+        poses[i] = _pose(0.0)
+        poses[i][2, 3] = tz
+    stacked = ev.candidates("mug", poses)[0]
+    spread = _evidence(3)[0].candidates("mug", _evidence(3)[1])[0]
+    assert stacked.views == 3
+    assert stacked.score == pytest.approx(spread.score / EvidenceConfig().min_viewpoints, rel=0.05)
 
 
 def test_a_chance_match_that_other_views_contradict_loses_to_the_real_object():

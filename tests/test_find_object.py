@@ -410,6 +410,35 @@ def test_the_robot_turns_to_face_the_point_the_verification_found(cfg):
     check_stopped(s.base)
 
 
+def test_a_match_not_confirmed_from_close_by_is_dropped_and_the_search_goes_on(cfg):
+    decoy = np.array([-2.0, 1.8, 0.8])  # what the map took for the object from the start
+    s = Setup(cfg, object_point=tuple(decoy), settings=ONE_TURN)
+    state = {"near_decoy": False}
+
+    def close_look(pose):  # from close by the decoy no longer scores; the real object shows up later
+        if not state["near_decoy"] and math.dist(pose[:2], decoy[:2]) < 1.2:
+            state["near_decoy"] = True
+            s.world.object_point = None
+
+    def reveal(p: Progress) -> None:
+        if state["near_decoy"] and p.message.startswith("exploring"):
+            s.world.object_point = np.asarray(OBJECT, float)
+
+    s.world.on_pose = close_look
+    s.hooks.append(reveal)
+    r = s.run(timeout_s=120.0)
+    assert r.error_code is ErrorCode.NONE and r.verified, r.message
+    assert any("not confirmed from close by" in m for _, _, m in r.events), r.events
+    assert np.linalg.norm(np.asarray(r.object_point) - OBJECT) < 0.05
+    check_stopped(s.base)
+    # Without exploring, the same decoy ends the run.
+    s = Setup(cfg, object_point=tuple(decoy), settings=ONE_TURN)
+    s.world.on_pose = close_look
+    state["near_decoy"] = False
+    r = s.run(explore_if_not_found=False, timeout_s=120.0)
+    assert r.error_code is ErrorCode.VERIFICATION_FAILED, r.message
+
+
 def test_verification_fails_when_the_view_is_occluded(cfg):
     s = Setup(cfg, start=NEAR, view_depth=0.2)  # something right in front of the camera
     r = s.run()
@@ -424,7 +453,7 @@ def test_verification_fails_when_the_requery_does_not_find_it(cfg):
         return math.hypot(OBJECT[0] - x, OBJECT[1] - y) > 1.2
 
     s = Setup(cfg, start=NEAR, visible=seen_from_afar)
-    r = s.run()
+    r = s.run(explore_if_not_found=False)  # exploring, the search would go on (test above)
     assert r.error_code is ErrorCode.VERIFICATION_FAILED, r.message
     assert "threshold" in r.message
 

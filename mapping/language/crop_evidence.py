@@ -17,9 +17,10 @@ themselves are ready within a second of each keyframe, so a query also reads the
   1 / ``min_views`` of a consistent multi-view detection, and its point is the relevancy-weighted
   mean of its crops' points;
 - the agreeing keyframes must also come from ``min_viewpoints`` places ``viewpoint_spacing_m`` apart
-  (camera centres), else the score is scaled by the share that do: a chance match is a matter of one
-  viewpoint, and a scan in place yields many keyframes from one (on a mission, a white marble table
-  corner next to the start answered "napkin holder" at 0.72 from the first scan's keyframes).
+  (camera centres in the floor plane), else the score is scaled by the share that do: a chance match
+  is a matter of one viewpoint, and a scan in place yields many keyframes from one (on a mission, a
+  white marble table corner next to the start answered "napkin holder" at 0.72 from the first scan's
+  keyframes).
 
 :func:`with_crop_evidence` merges these candidates into the field's :class:`QueryResult`.
 """
@@ -44,8 +45,9 @@ from mapping.language.relevancy import relevancy_from_dots
 class EvidenceConfig:
     """radius_m: crops within this of a cluster's seed support it; min_views: keyframes a detection
     needs for its full score; min_viewpoints: distinct places (camera centres at least
-    ``viewpoint_spacing_m`` apart; a scan in place spreads them over ~0.45 m) its agreeing keyframes
-    must come from for the full score; min_relevancy: crops under this are not evidence;
+    ``viewpoint_spacing_m`` apart in the floor plane: a scan in place spreads the side cameras over
+    0.38 m, and its torso heights add 0.39 m vertically) its agreeing keyframes must come from for
+    the full score; min_relevancy: crops under this are not evidence;
     depth_window: side of the window (a fraction of the crop's side, at least 3 px) whose nearest
     valid depth places a crop's centre; max_candidates per query."""
 
@@ -191,7 +193,7 @@ class CropEvidence:
             score = float(best[seeing].mean()) if len(seeing) else 0.0
             agreeing = seeing[best[seeing] >= c.min_relevancy]
             agree = len(agreeing)
-            places = count_places(np.asarray(centres)[agreeing], c.viewpoint_spacing_m)
+            places = count_places(np.asarray(centres)[agreeing, :2], c.viewpoint_spacing_m)
             score *= min(1.0, agree / c.min_views) * min(1.0, places / c.min_viewpoints)
             out.append(Candidate(point, score, side, 0, source="crops", views=agree))
             if len(out) >= 3 * c.max_candidates:
@@ -201,9 +203,10 @@ class CropEvidence:
 
 
 def count_places(centres: np.ndarray, spacing_m: float) -> int:
-    """How many places the camera centres (n, 3) come from: greedy clusters, each holding the
+    """How many places the camera centres (n, d) come from: greedy clusters, each holding the
     centres within ``spacing_m`` of its first."""
-    left = np.asarray(centres, np.float64).reshape(-1, 3)
+    left = np.asarray(centres, np.float64)
+    left = left.reshape(len(left), -1)
     n = 0
     while len(left):
         left = left[np.linalg.norm(left - left[0], axis=1) > spacing_m]
