@@ -161,9 +161,8 @@ class FindObjectSettings:
     closer look: the next stop is a free cell ``lookout_m`` from it, before any other stop.
     give_up_steps: when exploring is allowed, stop waiting for the field after a scan once it has
     taken this many steps: a closer look at a candidate (the crop evidence finds one within seconds)
-    or another stop pays more than waiting for the field to learn a far, small object; and the crop
-    evidence gives what one place alone saw at most half its score, so after the first scan only the
-    field could answer at once.
+    or another stop pays more than waiting for the field to learn a far, small object (the crop
+    evidence answers within seconds of the scan; on a CPU the field rarely does within 150 steps).
     max_replans: replans after BLOCKED per approach.
     approach_attempts: standoff goals tried per approach when the one chosen becomes occupied or
     unreachable on the way (the map near the object improves as the robot comes closer).
@@ -189,7 +188,7 @@ class FindObjectSettings:
 
     scan_omega: float = 0.4
     scan_torso_heights: tuple[float, ...] | None = None
-    max_frontiers: int = 6
+    max_frontiers: int = 8
     viewpoint_spacing_m: float = 2.0
     look_range_m: float = 3.0
     min_view_gain_m2: float = 0.5

@@ -11,7 +11,6 @@ import pytest
 from mapping.language.crop_evidence import (
     CropEvidence,
     EvidenceConfig,
-    count_places,
     crop_points,
     index_keyframes,
     with_crop_evidence,
@@ -66,17 +65,14 @@ def _pixel(point: np.ndarray, tx: float) -> tuple[float, float]:
 MUG_AT = np.array([0.0, 0.0, DEPTH])
 
 
-def _evidence(
-    n_views: int = 3, chance_at: np.ndarray | None = None, spacing_m: float = 0.55
-) -> tuple[CropEvidence, dict]:
-    """``n_views`` keyframes (``spacing_m`` apart along x, centred on x = 0) all seeing the mug at
-    MUG_AT; with ``chance_at``, one more keyframe also "sees a mug" there, which the others see as
-    background."""
+def _evidence(n_views: int = 3, chance_at: np.ndarray | None = None) -> tuple[CropEvidence, dict]:
+    """``n_views`` keyframes (0.2 m apart) all seeing the mug at MUG_AT; with ``chance_at``, one more
+    keyframe also "sees a mug" there, which the others see as background."""
     ev = CropEvidence(FakeEncoder(), ["object", "things"])
     depth = np.full((H, W), DEPTH, np.float32)
     poses = {}
     for i in range(n_views):
-        tx = spacing_m * (i - (n_views - 1) / 2)
+        tx = 0.2 * i
         ev.add(i, _pyramid([_pixel(MUG_AT, tx)]), depth, K)
         poses[i] = _pose(tx)
     if chance_at is not None:
@@ -100,30 +96,6 @@ def test_one_view_alone_scores_a_fraction_of_a_consistent_detection():
     one = ev.candidates("mug", poses)[0]
     assert one.views == 1 and one.score == pytest.approx(ev.candidates("mug", poses)[0].score)
     assert one.score < 0.5 * _evidence(3)[0].candidates("mug", _evidence(3)[1])[0].score
-
-
-def test_views_from_one_place_score_a_fraction_of_views_from_several():
-    spread = _evidence(3)[0].candidates("mug", _evidence(3)[1])[0]
-    ev, poses = _evidence(3, spacing_m=0.1)  # e.g. one scan in place: three keyframes, one viewpoint
-    one_place = ev.candidates("mug", poses)[0]
-    assert one_place.views == spread.views == 3
-    cfg = EvidenceConfig()
-    assert one_place.score == pytest.approx(spread.score / cfg.min_viewpoints, rel=0.05)
-    assert count_places(np.array([[0, 0], [0.4, 0], [0.6, 0], [0.9, 0]]), 0.5) == 2
-
-
-def test_places_are_counted_in_the_floor_plane():
-    # Keyframes 0.6 m apart along the world z axis only (up, for a robot: torso heights of one scan).
-    ev = CropEvidence(FakeEncoder(), ["object", "things"])
-    poses = {}
-    for i, tz in enumerate((0.0, 0.3, 0.6)):
-        ev.add(i, _pyramid([_pixel(MUG_AT, 0.0)]), np.full((H, W), DEPTH - tz, np.float32), K)
-        poses[i] = _pose(0.0)
-        poses[i][2, 3] = tz
-    stacked = ev.candidates("mug", poses)[0]
-    spread = _evidence(3)[0].candidates("mug", _evidence(3)[1])[0]
-    assert stacked.views == 3
-    assert stacked.score == pytest.approx(spread.score / EvidenceConfig().min_viewpoints, rel=0.05)
 
 
 def test_a_chance_match_that_other_views_contradict_loses_to_the_real_object():

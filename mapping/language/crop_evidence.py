@@ -15,12 +15,7 @@ themselves are ready within a second of each keyframe, so a query also reads the
   (``radius_m``); a cluster's score is the mean of its ``min_views`` best keyframes' best crop
   relevancies (keyframes missing count 0), so one view alone, however confident, scores at most
   1 / ``min_views`` of a consistent multi-view detection, and its point is the relevancy-weighted
-  mean of its crops' points;
-- the agreeing keyframes must also come from ``min_viewpoints`` places ``viewpoint_spacing_m`` apart
-  (camera centres in the floor plane), else the score is scaled by the share that do: a chance match
-  is a matter of one viewpoint, and a scan in place yields many keyframes from one (on a mission, a
-  white marble table corner next to the start answered "napkin holder" at 0.72 from the first scan's
-  keyframes).
+  mean of its crops' points.
 
 :func:`with_crop_evidence` merges these candidates into the field's :class:`QueryResult`.
 """
@@ -44,31 +39,19 @@ from mapping.language.relevancy import relevancy_from_dots
 @dataclass(frozen=True)
 class EvidenceConfig:
     """radius_m: crops within this of a cluster's seed support it; min_views: keyframes a detection
-    needs for its full score; min_viewpoints: distinct places (camera centres at least
-    ``viewpoint_spacing_m`` apart in the floor plane: a scan in place spreads the side cameras over
-    0.38 m, and its torso heights add 0.39 m vertically) its agreeing keyframes must come from for
-    the full score; min_relevancy: crops under this are not evidence;
-    depth_window: side of the window (a fraction of the crop's side, at least 3 px) whose nearest
-    valid depth places a crop's centre; max_candidates per query."""
+    needs for its full score; min_relevancy: crops under this are not evidence; depth_window: side of
+    the window (a fraction of the crop's side, at least 3 px) whose nearest valid depth places a crop's
+    centre; max_candidates per query."""
 
     radius_m: float = 0.3
     min_views: int = 3
-    min_viewpoints: int = 2
-    viewpoint_spacing_m: float = 0.5
     min_relevancy: float = 0.5
     depth_window: float = 0.25
     max_candidates: int = 5
     max_crops: int = 4096  # best crops clustered per query
 
     def __post_init__(self) -> None:
-        if (
-            self.radius_m <= 0
-            or self.min_views < 1
-            or self.min_viewpoints < 1
-            or self.viewpoint_spacing_m < 0
-            or self.max_candidates < 1
-            or self.max_crops < 1
-        ):
+        if self.radius_m <= 0 or self.min_views < 1 or self.max_candidates < 1 or self.max_crops < 1:
             raise ValueError(f"invalid EvidenceConfig {self}")
         if not 0 <= self.depth_window <= 1:
             raise ValueError(f"EvidenceConfig.depth_window must be in [0, 1], got {self.depth_window}")
@@ -150,13 +133,12 @@ class CropEvidence:
         skipped)."""
         c = self.config
         q = self._text(text)
-        rel, pts, size, kf, centres = [], [], [], [], []
+        rel, pts, size, kf = [], [], [], []
         for kf_id, e in self._kfs.items():
             T = poses.get(kf_id)
             if T is None or len(e.emb) == 0:
                 continue
             T = np.asarray(T, np.float64)
-            centres.append(T[:3, 3])
             rel.append(relevancy_from_dots(e.emb.float() @ q, e.neg_max).numpy())
             pts.append(e.points_cam @ T[:3, :3].T + T[:3, 3])
             size.append(e.size_m)
@@ -191,27 +173,13 @@ class CropEvidence:
             np.maximum.at(best, kf_a[look], rel_a[look])
             seeing = np.unique(kf_a[look])
             score = float(best[seeing].mean()) if len(seeing) else 0.0
-            agreeing = seeing[best[seeing] >= c.min_relevancy]
-            agree = len(agreeing)
-            places = count_places(np.asarray(centres)[agreeing, :2], c.viewpoint_spacing_m)
-            score *= min(1.0, agree / c.min_views) * min(1.0, places / c.min_viewpoints)
+            agree = int((best[seeing] >= c.min_relevancy).sum())
+            score *= min(1.0, agree / c.min_views)
             out.append(Candidate(point, score, side, 0, source="crops", views=agree))
             if len(out) >= 3 * c.max_candidates:
                 break
         out.sort(key=lambda cd: cd.score, reverse=True)
         return out[: c.max_candidates]
-
-
-def count_places(centres: np.ndarray, spacing_m: float) -> int:
-    """How many places the camera centres (n, d) come from: greedy clusters, each holding the
-    centres within ``spacing_m`` of its first."""
-    left = np.asarray(centres, np.float64)
-    left = left.reshape(len(left), -1)
-    n = 0
-    while len(left):
-        left = left[np.linalg.norm(left - left[0], axis=1) > spacing_m]
-        n += 1
-    return n
 
 
 def index_keyframes(evidence: CropEvidence, pyramids, keyframes: Mapping) -> dict[int, np.ndarray]:
