@@ -238,6 +238,11 @@ _FOLLOW_CODES = {
 }
 
 
+def _follow_code(status: str) -> ErrorCode:
+    """The error code of a follower / rotation status (BLOCKED and anything else: NO_VALID_PATH)."""
+    return _FOLLOW_CODES.get(status, ErrorCode.NO_VALID_PATH)
+
+
 @dataclass
 class Verification:
     """What the verify phase saw: the front view, the re-query's point, its projection (u, v) in the
@@ -826,7 +831,7 @@ class _Run:
             cancel=self.cancel,
             timeout_s=min(15.0, self.remaining_s()),
         )
-        code = _FOLLOW_CODES.get(result.status, ErrorCode.NO_VALID_PATH)
+        code = _follow_code(result.status)
         if code is not ErrorCode.NONE:
             self.check()
             raise _Stop(code, f"turning to face the object: {result.status.lower()}: {result.message}")
@@ -870,12 +875,16 @@ class _Run:
         dists = np.arange(d0 + 0.05, d0 + self.s.verify_backoff_m + 1e-9, 0.05)
         xys = obj + dists[:, None] * away
         free = inflated.values_at(xys) == FREE
+        looks = [
+            (float(d), (float(xy[0]), float(xy[1]), yaw))
+            for d, xy, ok in zip(dists, xys, free, strict=True)
+            if ok
+        ]
+        heights = [best_torso_height(self.cfg, cam, look, point, n) for _, look in looks]
         for margin in (0.2, 0.05):
-            for d, xy, ok in zip(dists, xys, free, strict=True):
-                look = (float(xy[0]), float(xy[1]), yaw)
-                h = best_torso_height(self.cfg, cam, look, point, n)
-                if ok and in_front_view(self.cfg, cam, look, point, h, margin=margin):
-                    return float(d), look
+            for (d, look), h in zip(looks, heights, strict=True):
+                if in_front_view(self.cfg, cam, look, point, h, margin=margin):
+                    return d, look
         return None
 
     def _verify(self, point: np.ndarray) -> Verification:
@@ -977,7 +986,7 @@ def drive_to(
             path, goal[2], cancel=cancel, is_blocked=blocked, timeout_s=left, on_progress=on_progress
         )
         if result.status != "BLOCKED":
-            code = _FOLLOW_CODES.get(result.status, ErrorCode.NO_VALID_PATH)
+            code = _follow_code(result.status)
             return DriveOutcome(code, f"{result.status.lower()}: {result.message}", path)
     return DriveOutcome(ErrorCode.NO_VALID_PATH, f"the path stayed blocked after {max_replans} replans", path)
 
@@ -1043,7 +1052,7 @@ def scan_in_place(
         result = rotate_in_place(
             base, world.base_pose, 2 * math.pi, omega, cfg=world.cfg, cancel=cancel, timeout_s=left
         )
-        code = _FOLLOW_CODES.get(result.status, ErrorCode.NO_VALID_PATH)
+        code = _follow_code(result.status)
         if code is not ErrorCode.NONE:
             return code, f"scan turn {result.status.lower()}: {result.message}"
     return ErrorCode.NONE, f"scanned {len(heights)} turn(s)"
