@@ -111,6 +111,10 @@ class SimSession:
         """(T, 4) rows (t monotonic s, x, y, yaw) of the true base pose, sampled at 10 Hz."""
         return np.array(self._trajectory, float).reshape(-1, 4)
 
+    def device_diagnostics(self) -> dict:
+        """See :meth:`sim.robot.SimRobot.device_diagnostics` (for reports)."""
+        return self._robot.device_diagnostics()
+
     def inject_fault(self, device: str, fault: str) -> None:
         """Make an emulated device fail (tests of the fault paths): ``device`` is "left_drive",
         "right_drive" or "torso"; ``fault`` a fault name the emulator knows."""

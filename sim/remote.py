@@ -198,6 +198,9 @@ class RemoteSimSession:
     def inject_fault(self, device: str, fault: str) -> None:
         self._call("inject_fault", device, fault)
 
+    def device_diagnostics(self) -> dict:
+        return self._call("device_diagnostics")
+
     def _call(self, method: str, *args: Any) -> Any:
         if self._ctl is None:
             raise RemoteError("the simulated robot is not started")

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import time
 import uuid
+from dataclasses import asdict
 
 from hardware.canopen_base import CanopenBase
 from hardware.config import RobotConfig
@@ -101,6 +102,30 @@ class SimRobot:
         if self._torso is None:
             raise RuntimeError("SimRobot is not started")
         return self._torso
+
+    def device_diagnostics(self) -> dict:
+        """Counters of the emulated devices and their links since start, for reports (a spurious
+        HARDWARE_FAULT is told from a real one by them): the emulator host's tick stats, the torso
+        driver's :class:`~hardware.serial_torso.LinkStats` and what the torso controller received."""
+        host = self.host.stats
+        out: dict = {
+            "emulator_ticks": host.ticks,
+            "emulator_late_ticks": host.late_ticks,
+            "emulator_stalls": host.stalls,
+            "emulator_max_tick_interval_ms": round(host.max_dt * 1000, 1),
+            "torso_controller": {
+                "frames_received": self.torso_controller.frames_received,
+                "replies_sent": self.torso_controller.replies_sent,
+                "bytes_dropped": self.torso_controller.bytes_dropped,
+            },
+        }
+        if self._torso is not None:
+            link = self._torso.link_stats
+            out["torso_link"] = {
+                **{k: v for k, v in asdict(link).items() if not k.endswith("_s")},
+                "max_rtt_ms": round(link.max_rtt_s * 1000, 1),
+            }
+        return out
 
     @property
     def rig(self) -> SimCameraRig:

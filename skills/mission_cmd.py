@@ -219,6 +219,9 @@ def _summary(query: str, robot: Any, elapsed_s: float) -> dict[str, Any]:
         for key in ("distance_to_object_m", "facing_error_deg", "gt_object_center", "object_point_error_m"):
             summary[key] = ev[key]
         summary["true_final_pose"] = ev["true_final_pose"]
+    diagnostics = getattr(robot, "device_diagnostics", None)
+    if diagnostics is not None:  # emulated devices' counters: tells a spurious fault from a real one
+        summary["device_diagnostics"] = diagnostics()
     return summary
 
 

@@ -113,6 +113,10 @@ def write_report(rec: MissionRecord, out: Path | str) -> Path:
             f"- facing error: {_fmt(s.get('facing_error_deg'))} deg",
             f"- object centre: {_fmt(s.get('gt_object_center'))}",
         ]
+    devices = s.get("device_diagnostics")
+    if devices:
+        lines += ["", "## Devices (emulator and link counters)", "", "```", json.dumps(devices, indent=1)]
+        lines += ["```"]
     phases = s.get("phases") or {}
     if phases:
         lines += ["", "## Phases", "", "| phase | seconds |", "|---|---|"]

@@ -55,6 +55,8 @@ def test_absent_object_is_not_found_and_the_report_is_complete(tmp_path):
     assert summary["query"] == "volleyball" and summary["object_point"] is None
     assert summary["distance_to_object_m"] is None  # the kitchen has no volleyball to measure against
     assert "scan" in summary["phases"] and summary["elapsed_s"] > 0
+    assert summary["device_diagnostics"]["torso_link"]["requests"] > 0  # the devices' counters, reported
+    assert "## Devices" in (out / "report.md").read_text()
     assert "scan" in proc.stderr and "gaussians" in proc.stderr  # progress was shown
     for name in ("report.md", "result.json", "occupancy.png", "final_view.png", "map.yaml", "map.pgm"):
         assert (out / name).is_file(), name
@@ -90,6 +92,7 @@ def test_drive_fault_mid_mission_returns_hardware_fault_with_the_robot_stopped(r
     )
     assert summary["error_code"] == "HARDWARE_FAULT", summary["message"]
     assert "over-current" in summary["message"]  # the injected fault, not a spurious deadline miss
+    assert summary["device_diagnostics"]["torso_link"]["failures"] == 0  # the torso link stayed up
     (x0, y0, yaw0), (x1, y1, yaw1) = seen["poses"]
     assert math.hypot(x1 - x0, y1 - y0) < 0.01 and abs(yaw1 - yaw0) < math.radians(1.0)
     assert (tmp_path / "m" / "report.md").is_file() and (tmp_path / "m" / "map").is_dir()

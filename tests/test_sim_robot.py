@@ -135,3 +135,18 @@ def test_record_refuses_to_overwrite_and_rejects_unknown_names(tmp_path):
     assert r.returncode == 2 and "default" in r.stderr and "zigzag" in r.stderr
     r = _legs("sim", "record", "--scene", "attic", "--out", str(tmp_path / "new2"))
     assert r.returncode == 2 and "kitchen" in r.stderr
+
+
+def test_device_diagnostics_count_what_the_torso_link_lost(robot):
+    d0 = robot.device_diagnostics()
+    robot.torso_controller.drop_next(2)  # two requests lost on the wire: two driver timeouts, then a reply
+    robot.torso.move_to(0.05)
+    d1 = robot.device_diagnostics()
+    link0, link1 = d0["torso_link"], d1["torso_link"]
+    assert link1["timeouts"] - link0["timeouts"] == 2
+    assert link1["retries"] - link0["retries"] >= 2
+    assert link1["failures"] == link0["failures"]
+    assert d1["torso_controller"]["replies_sent"] > d0["torso_controller"]["replies_sent"]
+    assert d1["emulator_ticks"] > d0["emulator_ticks"]
+    assert d1["emulator_max_tick_interval_ms"] >= 1000 / 200 - 1
+    robot.torso.move_to(0.0)

@@ -14,6 +14,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
+STALL_S = 0.1  # a tick interval this long would cost a driver a serial timeout (robot.yaml torso.timeout_s)
+
 
 class Emulator(Protocol):
     def update(self, dt: float) -> None: ...
@@ -23,6 +25,7 @@ class Emulator(Protocol):
 class HostStats:
     ticks: int = 0
     late_ticks: int = 0  # ticks that started more than one period after the previous one
+    stalls: int = 0  # intervals over STALL_S: the whole process was held up (CPU, interpreter lock)
     max_dt: float = 0.0  # s, the longest interval between ticks
 
 
@@ -94,6 +97,8 @@ class EmulatorHost:
                 last = now
                 if dt > 1.5 * self.period:
                     self.stats.late_ticks += 1
+                if dt > STALL_S:
+                    self.stats.stalls += 1
                 self.stats.max_dt = max(self.stats.max_dt, dt)
                 dt = min(dt, self.max_dt)
                 for emulator in self.emulators:
