@@ -60,6 +60,23 @@ def umeyama(src: np.ndarray, dst: np.ndarray, with_scale: bool = False) -> Align
     return Alignment(R=R, t=mu_d - scale * R @ mu_s, scale=scale)
 
 
+def pose_alignment(est: np.ndarray, ref: np.ndarray) -> Alignment:
+    """Rigid transform taking the (N, 4, 4) poses ``est`` onto ``ref`` using their orientations too:
+    R is the rotation nearest to sum_i R_ref_i R_est_i^T, t = mean(p_ref - R p_est).
+
+    For placing views (e.g. held-out frames) into the estimate's frame: a position-only fit
+    (:func:`umeyama`) leaves the rotation about a straight trajectory's axis undetermined, so a view
+    placed with it can look degrees away from where the map was built; the camera orientations fix it.
+    """
+    _check_pair(est, ref)
+    M = np.einsum("nij,nkj->ik", ref[:, :3, :3], est[:, :3, :3])
+    U, _, Vt = np.linalg.svd(M)
+    D = np.eye(3)
+    D[2, 2] = np.sign(np.linalg.det(U @ Vt))
+    R = U @ D @ Vt
+    return Alignment(R=R, t=(ref[:, :3, 3] - est[:, :3, 3] @ R.T).mean(0), scale=1.0)
+
+
 def _check_pair(est: np.ndarray, ref: np.ndarray) -> None:
     if est.shape != ref.shape or est.ndim != 3 or est.shape[1:] != (4, 4):
         raise ValueError(

@@ -11,7 +11,7 @@ from synthetic_room import ray_cast_room
 from hardware.config import KeyframePolicy, rpy_to_matrix
 from hardware.interfaces import CameraFrame, Odometry, RigFrames
 from mapping.datasets import SevenScenesSequence
-from mapping.metrics import ate, rpe, umeyama
+from mapping.metrics import ate, pose_alignment, rpe, umeyama
 from mapping.tracking import KeyframeSelector, RgbdOdometry, Tracker, estimate_overlap
 from mapping.tracking.keyframes import rotation_deg
 
@@ -309,6 +309,23 @@ def test_ate_sim3_handles_scale_and_se3_does_not():
     assert ate(est, ref)[0].rmse > 0.1
     err, align = ate(est, ref, sim3=True)
     assert err.rmse < 1e-9 and align.scale == pytest.approx(0.5)
+
+
+def test_pose_alignment_fixes_the_rotation_a_straight_trajectory_leaves_free():
+    n = 30
+    ref = np.tile(np.eye(4), (n, 1, 1))
+    ref[:, :3, 3] = np.c_[np.linspace(0, 2, n), np.zeros(n), np.zeros(n)]  # a straight line along x
+    ref[:, :3, :3] = rpy_to_matrix(0.0, 0.3, 0.0)  # cameras looking down, sideways of the line
+    G = np.eye(4)
+    G[:3, :3] = rpy_to_matrix(0.4, 0.0, 0.0)  # a roll about the line: positions hardly see it
+    G[:3, 3] = (0.5, 0.2, -0.1)
+    est = np.linalg.inv(G) @ ref
+    est[:, :3, 3] += np.random.default_rng(0).normal(0, 1e-3, (n, 3))  # 1 mm of tracking noise
+    A = pose_alignment(est, ref)
+    assert np.allclose(A.R, G[:3, :3], atol=1e-9) and np.allclose(A.t, G[:3, 3], atol=1e-3)
+    U = ate(est, ref)[1]  # the position-only fit gets the positions right but not the roll
+    assert np.allclose(U.apply(est[:, :3, 3]), ref[:, :3, 3], atol=5e-3)
+    assert np.degrees(np.arccos((np.trace(U.R.T @ G[:3, :3]) - 1) / 2)) > 5.0
 
 
 def test_ate_and_rpe_measure_a_known_error():
