@@ -19,7 +19,8 @@ Definitions (all PSNRs in dB on RGB in [0, 1] at training resolution, robot.yaml
 - ``psnr_novel``: held-out views. Sim: ``novel_views`` renders of the true scene from random robot poses
   within 0.5 m of places the robot passed (random heading and torso height, a random training camera);
   7-Scenes: every 10th frame, withheld from the mapper. The true pose is moved into the map frame with
-  the ATE alignment, so pose error counts against it.
+  a rigid fit of the keyframe poses (:func:`mapping.metrics.pose_alignment`, orientations included), so
+  pose error counts against it.
 - ``ate_cm`` / ``rpe_cm``: RMSE of the tracking camera's final keyframe positions against the truth
   after SE(3) Umeyama alignment, and the RMSE of the translation error of consecutive keyframe steps.
 - ``tracking_fps``: tracked frames per second of :meth:`Tracker.track` time; ``train_it_per_s``: training
@@ -47,7 +48,7 @@ from hardware.config import RobotConfig
 from hardware.interfaces import Odometry, RigFrames
 from mapping.datasets import SevenScenesSequence
 from mapping.mapper import Mapper
-from mapping.metrics import Alignment, ate, rpe
+from mapping.metrics import Alignment, ate, pose_alignment, rpe
 from mapping.splat.losses import psnr
 from mapping.splat.trainer import Trainer, downscale_frame
 from sim.frame_source import CaptureTruth, scene_frames
@@ -249,13 +250,16 @@ def trajectory_errors(run: OnlineRun, camera: str) -> tuple[dict, Alignment | No
         return {"ate_cm": None, "ate_max_cm": None, "rpe_cm": None}, None
     est = np.array([p for p, _ in pairs])
     ref = np.array([r for _, r in pairs])
-    err, align = ate(est, ref)
+    err, _ = ate(est, ref)
     rpe_t, _ = rpe(est, ref)
+    # Views are placed with the orientations too: a position-only fit leaves a straight trajectory's
+    # roll free.
+    align = pose_alignment(est, ref)
     return {"ate_cm": 100 * err.rmse, "ate_max_cm": 100 * err.max, "rpe_cm": 100 * rpe_t.rmse}, align
 
 
 def to_map_frame(align: Alignment, T_world_cam: np.ndarray) -> np.ndarray:
-    """A true camera pose (4, 4) in the map frame, through the ATE alignment (x_world = R x_map + t)."""
+    """A true camera pose (4, 4) in the map frame, through ``align`` (x_world = R x_map + t)."""
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = align.R, align.t
     return np.linalg.inv(T) @ T_world_cam
