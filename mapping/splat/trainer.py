@@ -60,7 +60,7 @@ class TrainerConfig:
     initial_opacity: float = 0.5
     # 3DGS densifies every 100 steps; at this CPU's 3-5 it/s that is every ~30 s and each densification
     # costs 2-3 dB that 100 steps do not win back (7-Scenes: 23.5 dB at 60 s, 20.5 dB at 600 s).
-    # Every 300 steps the map keeps improving (26.2 dB at 240 s, same frames, same machine).
+    # Every 300 steps the map keeps improving (26.6 dB at 240 s, same frames, same machine).
     densify_every: int = 300
     densify_from: int = 100  # first step at which densify/prune runs
     grad_threshold: float = 2e-4  # mean |d loss / d means2d| in NDC units (pixel grad * size / 2)
