@@ -142,6 +142,39 @@ def test_action_round_trip_rejections_and_cancel_stops_the_robot(two_processes, 
     assert all(p.poll() is None for p in procs), (logs / "mapper.log").read_text()[-2000:]
 
 
+class _SlowToRegister:
+    """The action client's rcl handle, pausing 0.3 s after each goal/result request is sent: the
+    window in which rclpy 7.1 has sent a request but not yet registered its future (rclpy#1308)."""
+
+    def __init__(self, handle) -> None:  # noqa: ANN001 - rclpy's C ActionClient
+        self._handle = handle
+
+    def __getattr__(self, name: str):  # noqa: ANN204
+        attr = getattr(self._handle, name)
+        if name not in ("send_goal_request", "send_result_request"):
+            return attr
+
+        def send(request):  # noqa: ANN001, ANN202
+            seq = attr(request)
+            time.sleep(0.3)  # the server's response arrives in this window
+            return seq
+
+        return send
+
+
+def test_a_response_faster_than_the_clients_bookkeeping_is_not_lost(two_processes):
+    """A goal's acceptance arriving before rclpy registers the request must still complete the goal
+    (requests are made from the executor's thread; from the caller's thread this hangs forever)."""
+    client, _, _, _ = two_processes
+    client._client._client_handle = _SlowToRegister(client._client._client_handle)
+    out: dict = {}
+    t = threading.Thread(target=lambda: out.update(client.find("mug", timeout_s=1.0)), daemon=True)
+    t.start()
+    t.join(timeout=30)
+    assert not t.is_alive(), "the goal's response was lost: find() never returned"
+    assert out["accepted"] and out["error_code"] == "NOT_FOUND", out
+
+
 def test_goals_are_refused_while_the_robot_is_silent(robot_cfg):
     """No robot node on the domain: the server refuses goals, naming the silent robot (in-process)."""
     from ros2_fakes import DriveUntilCanceled

@@ -28,14 +28,20 @@ REPO = Path(__file__).resolve().parent.parent
 LEGS = [sys.executable, "-m", "skills"]
 
 
-def _find(domain: int, text: str, *extra: str, timeout: float = 120.0) -> tuple[int, dict, str]:
-    r = subprocess.run(
-        [*LEGS, "ros2", "find", text, "--json", "--domain-id", str(domain), "--server-wait", "60", *extra],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
+def _find(domain: int, text: str, *extra: str, logs: Path, timeout: float = 120.0) -> tuple[int, dict, str]:
+    """``legs ros2 find TEXT --json`` → (exit code, result dict, stderr); a hang fails with the logs."""
+    try:
+        r = subprocess.run(
+            [*LEGS, "ros2", "find", text, "--json", "--domain-id", str(domain), "--server-wait", "60"]
+            + list(extra),
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+        )
+    except subprocess.TimeoutExpired as e:
+        sides = "".join(f"\n--- {p.name}:\n{p.read_text()[-1500:]}" for p in sorted(logs.glob("*.log")))
+        pytest.fail(f"legs ros2 find {text!r} still running after {timeout} s; stderr: {e.stderr}{sides}")
     try:
         out = json.loads(r.stdout)
     except json.JSONDecodeError:
@@ -71,7 +77,7 @@ def test_mission_found_and_not_found_through_the_action(tmp_path):
             _start([*helper, "mapper-skill", str(domain)], tmp_path / "mapper.log", wait_ready=True),
         ]
         try:
-            rc, out, err = _find(domain, "stain remover spray", "--timeout", "60")
+            rc, out, err = _find(domain, "stain remover spray", "--timeout", "60", logs=tmp_path)
             logs = err[-1500:] + (tmp_path / "mapper.log").read_text()[-1500:]
             assert rc == 0 and out["status"] == "SUCCEEDED" and out["error_code"] == "NONE", logs
             assert out["verified"] and out["success"]
@@ -84,7 +90,7 @@ def test_mission_found_and_not_found_through_the_action(tmp_path):
             assert abs(math.remainder(bearing - gyaw, 2 * math.pi)) < 0.2, "the goal pose faces the object"
             assert "navigate" in err and "verify" in err, "feedback printed every phase"
 
-            rc, out, err = _find(domain, "unicorn", "--no-explore", "--timeout", "60")
+            rc, out, err = _find(domain, "unicorn", "--no-explore", "--timeout", "60", logs=tmp_path)
             assert rc == 1 and out["status"] == "ABORTED" and out["error_code"] == "NOT_FOUND", err[-1500:]
             assert out["object_point"] is None and not out["verified"]
             assert all(p.poll() is None for p in procs), "a side exited during the missions"
@@ -102,10 +108,14 @@ def test_mission_in_simulation(tmp_path):
             tmp_path / "launch.log",
         )
         try:
-            rc, out, err = _find(domain, "stain remover spray", "--timeout", "900", timeout=1000)
+            rc, out, err = _find(
+                domain, "stain remover spray", "--timeout", "900", logs=tmp_path, timeout=1000
+            )
             log = err[-3000:] + (tmp_path / "launch.log").read_text()[-3000:]
             assert rc == 0 and out["error_code"] == "NONE", log
-            rc, out, err = _find(domain, "purple unicorn", "--no-explore", "--timeout", "900", timeout=1000)
+            rc, out, err = _find(
+                domain, "purple unicorn", "--no-explore", "--timeout", "900", logs=tmp_path, timeout=1000
+            )
             assert rc == 1 and out["error_code"] == "NOT_FOUND", err[-3000:]
         finally:
             _stop([launch])

@@ -66,7 +66,13 @@ def result_dict(query: str, status: str, r: FindObject.Result) -> dict:
 
 
 class FindObjectClient:
-    """Sends FindObject goals from ``node`` (which must be spinning in an executor elsewhere)."""
+    """Sends FindObject goals from ``node``, which must be spinning in a SingleThreadedExecutor in
+    another thread (the caller's thread blocks in :meth:`find`).
+
+    Every action request is made from the executor's thread: rclpy 7.1 (Jazzy) registers a request's
+    future only after sending it, so a response that the spinning thread takes in between is dropped
+    and the future never completes (ros2/rclpy#1308; fixed upstream by a lock in later releases).
+    """
 
     def __init__(self, node: Node) -> None:
         self.node = node
@@ -126,7 +132,7 @@ class FindObjectClient:
             if on_feedback is not None:
                 on_feedback(feedback_dict(msg.feedback))
 
-        handle = self._wait(self._client.send_goal_async(goal, feedback_callback=fb), cancel=None)
+        handle = self._wait(self._request(self._client.send_goal_async, goal, feedback_callback=fb))
         if not handle.accepted:
             reason = self._rejection_reason(query, sent_at)
             return {
@@ -137,11 +143,23 @@ class FindObjectClient:
                 "error_code": None,
                 "error_msg": reason,
             }
-        res = self._wait(handle.get_result_async(), cancel=cancel, on_cancel=handle.cancel_goal_async)
+        res = self._wait(
+            self._request(handle.get_result_async),
+            cancel=cancel,
+            on_cancel=lambda: self._request(handle.cancel_goal_async),
+        )
         return result_dict(query, _STATUS.get(res.status, str(res.status)), res.result)
 
+    def _request(self, send: Callable, *args, **kwargs):  # noqa: ANN002, ANN003, ANN202 - a Future
+        """``send(*args, **kwargs)`` (an ``*_async`` request) run in the executor's thread; the
+        request's future (the spinning thread cannot take its response before it is registered)."""
+        executor = self.node.executor
+        if executor is None:
+            raise RuntimeError("FindObjectClient: the node is not in an executor (spin it in a thread)")
+        return self._wait(executor.create_task(send, *args, **kwargs))
+
     @staticmethod
-    def _wait(future, *, cancel: threading.Event | None, on_cancel=None):  # noqa: ANN001, ANN205
+    def _wait(future, *, cancel: threading.Event | None = None, on_cancel=None):  # noqa: ANN001, ANN205
         done = threading.Event()
         future.add_done_callback(lambda _: done.set())
         canceled = False
