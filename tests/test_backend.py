@@ -10,6 +10,7 @@ from synthetic_room import ray_cast_room
 
 from mapping.backend import (
     Backend,
+    BundleAdjustmentSettings,
     LoopClosureDetector,
     LoopClosureSettings,
     Observation,
@@ -203,6 +204,45 @@ def test_bundle_adjustment_reduces_pose_error_and_reprojection_rmse():
     assert pose_err(res.poses) < 0.5 * pose_err(noisy)  # scale comes only from the odometry factors
     assert res.rmse_after_px < 1.0 < res.rmse_before_px
     assert reprojection_rmse(res.poses, res.landmarks, cams, obs) == pytest.approx(res.rmse_after_px)
+
+
+def test_bundle_adjustment_trusts_coarse_pyramid_features_less():
+    """Half the features come from ORB pyramid level 6 (about 3x the pixel noise of level 0): weighting
+    them by their level gives better poses than treating every feature alike."""
+    rng = np.random.default_rng(5)
+    K = np.array([[300.0, 0, 160], [0, 300.0, 120], [0, 0, 1]])
+    T_base_cam = np.eye(4)
+    T_base_cam[:3, :3] = cam_pose((0, 0, 0), 0.0)[:3, :3]
+    T_base_cam[:3, 3] = (0.2, 0.0, 1.1)
+    truth = [planar(0.15 * k, 0.0, 0.03 * k) for k in range(10)]
+    pts = np.c_[rng.uniform(4, 7, 200), rng.uniform(-3, 3, 200), rng.uniform(0.2, 2.5, 200)]
+    coarse = rng.random(len(pts)) < 0.5
+    obs, cams = [], {k: (K, T_base_cam) for k in range(len(truth))}
+    for k, T in enumerate(truth):
+        T_cw = np.linalg.inv(T @ T_base_cam)
+        p = pts @ T_cw[:3, :3].T + T_cw[:3, 3]
+        uv = p[:, :2] / p[:, 2:] * 300.0 + [160, 120]
+        for j in np.flatnonzero((uv[:, 0] > 0) & (uv[:, 0] < 320) & (uv[:, 1] > 0) & (uv[:, 1] < 240)):
+            octave = 6 if coarse[j] else 0
+            obs.append(Observation(k, j, uv[j] + rng.normal(0, 0.3 * 1.2**octave, 2), octave))
+    g = PoseGraph()
+    for k, T in enumerate(truth):
+        g.add_keyframe(k, T @ se3_exp(np.r_[rng.normal(0, 0.01, 3), rng.normal(0, 0.03, 3)]) if k else T)
+        if k:
+            g.add_odometry(k - 1, k, np.linalg.inv(truth[k - 1]) @ T, "vo", 0.5)  # loose
+    g.update()
+    landmarks = {j: pts[j] + rng.normal(0, 0.05, 3) for j in {o.landmark for o in obs}}
+
+    def pose_err(settings: BundleAdjustmentSettings) -> float:
+        res = bundle_adjust(g.factor_graph(), g.poses(), cams, obs, landmarks, settings)
+        return float(np.mean([np.linalg.norm(T[:3, 3] - truth[k][:3, 3]) for k, T in res.poses.items()]))
+
+    weighted, flat = (
+        pose_err(BundleAdjustmentSettings()),
+        pose_err(BundleAdjustmentSettings(octave_scale=1.0)),
+    )
+    print(f"\nBA pose error: weighted by pyramid level {weighted * 1e3:.2f} mm, flat {flat * 1e3:.2f} mm")
+    assert weighted < 0.85 * flat
 
 
 def test_listeners_receive_every_keyframe_after_each_update():

@@ -54,12 +54,14 @@ class LoopClosureSettings:
 
 @dataclass(frozen=True)
 class KeyframeFeatures:
-    """ORB features of one keyframe: uv (N, 2) pixels, descriptors (N, 32) uint8, points_cam (N, 3)
+    """ORB features of one keyframe: uv (N, 2) pixels, octaves (N,) the ORB pyramid level of each,
+    descriptors (N, 32) uint8, points_cam (N, 3)
     back-projected from depth in the optical frame (NaN where depth is invalid), K (3, 3), thumbnail
     (h*w,) zero-mean unit-norm, and for ICP the vertex map vertices (h', w', 3) (NaN where invalid) and
     normals (h', w', 3) of the depth subsampled by ``depth_stride``, with its intrinsics K_depth (3, 3)."""
 
     uv: np.ndarray
+    octaves: np.ndarray
     descriptors: np.ndarray
     points_cam: np.ndarray
     K: np.ndarray
@@ -125,8 +127,10 @@ def extract_features(
     K = np.asarray(K, float)
     if desc is None:
         uv, desc, pts = np.zeros((0, 2)), np.zeros((0, 32), np.uint8), np.zeros((0, 3))
+        octaves = np.zeros(0, int)
     else:
         uv = np.array([kp.pt for kp in kps], float)
+        octaves = np.array([kp.octave for kp in kps], int)
         ui = np.clip(np.rint(uv[:, 0]).astype(int), 0, depth.shape[1] - 1)
         vi = np.clip(np.rint(uv[:, 1]).astype(int), 0, depth.shape[0] - 1)
         z = depth[vi, ui].astype(float)
@@ -138,7 +142,7 @@ def extract_features(
     )
     K_depth = np.vstack([K_depth, [0, 0, 1]])
     V, N = _vertex_map(depth[st // 2 :: st, st // 2 :: st], K_depth)
-    return KeyframeFeatures(uv, desc, pts, K, _thumbnail(gray, settings.thumbnail), V, N, K_depth)
+    return KeyframeFeatures(uv, octaves, desc, pts, K, _thumbnail(gray, settings.thumbnail), V, N, K_depth)
 
 
 def match_descriptors(a: np.ndarray, b: np.ndarray, ratio: float) -> np.ndarray:
