@@ -2,11 +2,14 @@
 keyframes (synthetic landmarks), and the tracking camera's ATE on 7-Scenes redkitchen (320x240, every
 second frame) for the tracker alone, tracker + pose graph, and tracker + pose graph + global BA.
 
-Run as ``python benchmarks/bench_backend.py`` or ``pytest benchmarks/bench_backend.py -m slow -s``.
+Run as ``python benchmarks/bench_backend.py`` or ``pytest benchmarks/bench_backend.py -m slow -s``;
+``python benchmarks/bench_backend.py --recording REC`` (a ``legs sim record`` folder) measures the same
+three ATEs on a simulated traversal against the simulator's truth (the figures of docs/mapping.md).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import platform
@@ -18,6 +21,7 @@ import numpy as np
 import pytest
 
 from hardware.config import load_robot_config
+from hardware.interfaces import Odometry, RigFrames
 from mapping.backend import Backend, LoopClosureSettings, Observation, PoseGraph, bundle_adjust
 from mapping.datasets import SevenScenesSequence
 from mapping.metrics import ate
@@ -170,6 +174,52 @@ def seven_scenes(root: Path = SEVEN_SCENES, downscale: int = 2, ba_every: int = 
     return out
 
 
+def sim_recording(rec: Path) -> dict:
+    """Tracking-camera ATE (and RPE) over the keyframes of a ``legs sim record`` folder against its
+    ground truth: tracker alone, backend without BA, backend with robot.yaml's BA period plus the final
+    BA of ``Mapper.finish``. The tracker runs once; both backends get the same keyframes."""
+    from mapping.metrics import rpe
+    from sim.eval_recon import recording_records
+    from sim.frame_source import CaptureTruth
+
+    cfg = load_robot_config(rec / "robot.yaml")
+    cam = cfg.mapping.tracking_camera
+    tracker, truth, kfs = Tracker(cfg), {}, []
+    for r in recording_records(rec, cfg):
+        if isinstance(r, CaptureTruth):
+            truth[r.stamp] = r.T_world_cam[cam]
+        elif isinstance(r, Odometry):
+            tracker.add_odometry(r)
+        elif isinstance(r, RigFrames):
+            T_odom = tracker.wheel_pose_at(r.stamp)
+            res = tracker.track(r)
+            if res is not None and res.keyframe.is_keyframe:
+                kfs.append((res, RigFrames(r.stamp, {cam: r.frames[cam]}, r.torso_height), T_odom))
+    ref = np.array([truth[rig.stamp] for _, rig, _ in kfs])
+
+    def errors(est: np.ndarray) -> dict:
+        return {"ate_cm": 100 * ate(est, ref)[0].rmse, "rpe_cm": 100 * rpe(est, ref)[0].rmse}
+
+    out = {
+        "recording": str(rec),
+        "keyframes": len(kfs),
+        "tracker": errors(np.array([r.T_world_cam[cam] for r, _, _ in kfs])),
+    }
+    for name, ba in (("no_ba", False), ("ba", True)):
+        be = Backend(cfg, bundle_adjustment=ba)
+        t0 = time.perf_counter()
+        for res, rig, T_odom in kfs:
+            be.add_keyframe(res, rig, T_odom)
+        if ba:
+            be.run_bundle_adjustment()
+        poses = be.camera_poses()
+        out[name] = errors(np.array([poses[k][cam] for k in range(len(kfs))]))
+        out[name] |= {"loop_closures": len(be.loop_closures), "seconds": time.perf_counter() - t0}
+        if ba:
+            out[name]["ba_rmse_px"] = [[r.rmse_before_px, r.rmse_after_px] for r in be.ba_results]
+    return out
+
+
 def run() -> dict:
     report = {"machine": machine(), "isam2": isam2_scaling(), "ba": ba_150()}
     if SEVEN_SCENES.is_dir():
@@ -183,4 +233,7 @@ def test_bench_backend():
 
 
 if __name__ == "__main__":
-    print(json.dumps(run(), indent=2))
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--recording", type=Path, help="a `legs sim record` folder: only its ATE figures")
+    args = ap.parse_args()
+    print(json.dumps(sim_recording(args.recording) if args.recording else run(), indent=2))
