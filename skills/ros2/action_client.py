@@ -151,8 +151,8 @@ class FindObjectClient:
         return result_dict(query, _STATUS.get(res.status, str(res.status)), res.result)
 
     def _request(self, send: Callable, *args, **kwargs):  # noqa: ANN002, ANN003, ANN202 - a Future
-        """``send(*args, **kwargs)`` (an ``*_async`` request) run in the executor's thread; the
-        request's future (the spinning thread cannot take its response before it is registered)."""
+        """Run ``send(*args, **kwargs)`` (an ``*_async`` request) in the executor's thread and return
+        the request's future, so the spinning thread cannot take the response before it is registered."""
         executor = self.node.executor
         if executor is None:
             raise RuntimeError("FindObjectClient: the node is not in an executor (spin it in a thread)")
