@@ -142,37 +142,94 @@ def test_action_round_trip_rejections_and_cancel_stops_the_robot(two_processes, 
     assert all(p.poll() is None for p in procs), (logs / "mapper.log").read_text()[-2000:]
 
 
-class _SlowToRegister:
-    """The action client's rcl handle, pausing 0.3 s after each goal/result request is sent: the
-    window in which rclpy 7.1 has sent a request but not yet registered its future (rclpy#1308)."""
+class _Lossy:
+    """The action client's rcl handle, misbehaving as a network can: ``slow`` requests pause 0.3 s
+    after being sent (the window in which rclpy 7.1 has sent a request but not yet registered its
+    future, rclpy#1308); the first ``drop[name]`` calls of ``send_*_request`` are never sent and
+    those of ``take_*_response`` lose what they took."""
 
-    def __init__(self, handle) -> None:  # noqa: ANN001 - rclpy's C ActionClient
+    def __init__(self, handle, *, slow: tuple[str, ...] = (), drop: dict[str, int] | None = None) -> None:  # noqa: ANN001
         self._handle = handle
+        self._slow = slow
+        self._drop = dict(drop or {})
+        self._fake_seq = 0
 
     def __getattr__(self, name: str):  # noqa: ANN204
         attr = getattr(self._handle, name)
-        if name not in ("send_goal_request", "send_result_request"):
+        if name not in self._slow and name not in self._drop:
             return attr
 
-        def send(request):  # noqa: ANN001, ANN202
-            seq = attr(request)
-            time.sleep(0.3)  # the server's response arrives in this window
-            return seq
+        def call(*args):  # noqa: ANN002, ANN202
+            if self._drop.get(name, 0) > 0:
+                self._drop[name] -= 1
+                if name.startswith("send_"):
+                    self._fake_seq -= 1
+                    return self._fake_seq  # a sequence number no response will carry
+                attr(*args)
+                return (None, None)
+            out = attr(*args)
+            if name in self._slow:
+                time.sleep(0.3)  # the server's response arrives in this window
+            return out
 
-        return send
+        return call
+
+
+def _goals_accepted(logs: Path, query: str) -> int:
+    return (logs / "mapper.log").read_text().count(f"accepted find_object goal {query!r}")
+
+
+def _find_in_thread(client: FindObjectClient, query: str, limit_s: float = 30.0, **kw) -> dict:  # noqa: ANN003
+    out: dict = {}
+    t = threading.Thread(target=lambda: out.update(client.find(query, **kw)), daemon=True)
+    t.start()
+    t.join(timeout=limit_s)
+    assert not t.is_alive(), f"find({query!r}) never returned"
+    return out
 
 
 def test_a_response_faster_than_the_clients_bookkeeping_is_not_lost(two_processes):
     """A goal's acceptance arriving before rclpy registers the request must still complete the goal
     (requests are made from the executor's thread; from the caller's thread this hangs forever)."""
     client, _, _, _ = two_processes
-    client._client._client_handle = _SlowToRegister(client._client._client_handle)
-    out: dict = {}
-    t = threading.Thread(target=lambda: out.update(client.find("mug", timeout_s=1.0)), daemon=True)
-    t.start()
-    t.join(timeout=30)
-    assert not t.is_alive(), "the goal's response was lost: find() never returned"
+    handle = client._client._client_handle
+    client._client._client_handle = _Lossy(handle, slow=("send_goal_request", "send_result_request"))
+    out = _find_in_thread(client, "mug", timeout_s=1.0)
     assert out["accepted"] and out["error_code"] == "NOT_FOUND", out
+
+
+def test_lost_requests_and_answers_are_resent_and_never_run_a_goal_twice(two_processes):
+    """Each of the action's messages lost once: the goal still runs exactly once to its result, and a
+    cancel still stops it; a server that never answers gives a clear error, not a hang."""
+    client, _, _, logs = two_processes
+    cases = {
+        "lost goal": {"send_goal_request": 1},
+        "lost acceptance": {"take_goal_response": 1},  # the resend is refused as a known goal id
+        "lost result request": {"send_result_request": 1},
+        "lost result": {"take_result_response": 1},
+    }
+    for i, (case, drop) in enumerate(cases.items()):
+        c = FindObjectClient(client.node, answer_wait_s=1.0)
+        c._client._client_handle = _Lossy(c._client._client_handle, drop=drop)
+        query = f"mug {i}"
+        out = _find_in_thread(c, query, timeout_s=1.0)
+        assert out["accepted"] and out["error_code"] == "NOT_FOUND", (case, out)
+        assert _goals_accepted(logs, query) == 1, case
+        assert c._client._client_handle._drop == {k: 0 for k in drop}, f"{case}: nothing was lost"
+
+    c = FindObjectClient(client.node, answer_wait_s=1.0)
+    c._client._client_handle = _Lossy(c._client._client_handle, drop={"send_cancel_request": 1})
+    cancel = threading.Event()
+    threading.Timer(2.0, cancel.set).start()
+    out = _find_in_thread(c, "mug to cancel", timeout_s=30.0, cancel=cancel)
+    assert out["status"] == "CANCELED" and out["error_code"] == "CANCELED", out
+
+    c = FindObjectClient(client.node, answer_wait_s=0.5, sends=2)
+    c._client._client_handle = _Lossy(c._client._client_handle, drop={"send_goal_request": 2})
+    out = _find_in_thread(c, "mug never sent", timeout_s=1.0)
+    assert out["status"] == "NO_ANSWER" and not out["accepted"], out
+    assert "did not answer the goal (sent 2 times" in out["error_msg"]
+    assert _goals_accepted(logs, "mug never sent") == 0
 
 
 def test_goals_are_refused_while_the_robot_is_silent(robot_cfg):

@@ -1,11 +1,9 @@
 """Missions through the ROS 2 action, robot side and mapper side as separate processes on an isolated
 ROS domain (localhost discovery), the client being ``legs ros2 find --json``:
 
-- fake room (under ``-m slow`` until its hang is found: twice in four CI runs ``legs ros2 find``
-  sat 120 s with no output while the mapper logged no goal): the real FindObjectSkill (planner,
-  standoff, follower, verification) in the mapper process, driving a kinematic base in the robot
-  process through /cmd_vel and localizing from its /odom; the world model is the skill tests'
-  synthetic room (tests/ros2_fakes.py ``mapper-skill``);
+- fake room: the real FindObjectSkill (planner, standoff, follower, verification) in the mapper
+  process, driving a kinematic base in the robot process through /cmd_vel and localizing from its
+  /odom; the world model is the skill tests' synthetic room (tests/ros2_fakes.py ``mapper-skill``);
 - slow (``-m slow``): ``legs ros2 launch --scene kitchen``, the simulated robot and the real mapping and
   language field, found and not found.
 """
@@ -71,7 +69,6 @@ def _stop(procs: list[subprocess.Popen]) -> None:
             p.wait()
 
 
-@pytest.mark.slow  # hung twice in 4 clean-clone CI runs: the goal never reached the server (open bug)
 def test_mission_found_and_not_found_through_the_action(tmp_path):
     with domain_id() as domain:
         helper = [sys.executable, str(REPO / "tests" / "ros2_fakes.py")]
