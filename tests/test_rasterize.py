@@ -238,6 +238,33 @@ def test_overflow_keeps_nearest_and_is_counted():
     assert full.meta.overflow_pairs == 0 and full.alpha.max() > capped.alpha.max()
 
 
+def test_an_elongated_splat_is_binned_by_its_box_not_its_circle():
+    """A thin horizontal splat (20 x 1 px std-dev) spans one tile row, not the rows its circle would:
+    every tile that holds it is touched by its alpha >= 1/255 box, and the image equals the dense rule."""
+    from mapping.splat.projection import project_gaussians
+    from mapping.splat.rasterize import _bin_tiles
+
+    K = intrinsics()
+    z = 2.0
+    params = [
+        torch.tensor([[0.0, 0.0, z]], dtype=F64),  # projects to (31, 25): tile row 1 of 3 (16 px)
+        torch.tensor([[1.0, 0.0, 0.0, 0.0]], dtype=F64),
+        torch.tensor([[20.0 * z / 55.0, 1.0 * z / 52.0, 0.01]], dtype=F64),
+        torch.tensor([0.9], dtype=F64),
+        torch.tensor([[0.2, 0.5, 1.0]], dtype=F64),
+    ]
+    V = torch.eye(4, dtype=F64)
+    proj = project_gaussians(*params[:4], V, K, W, H)
+    assert proj.radii[0] >= 60 and proj.extents[0, 1] < 5, (proj.radii, proj.extents)
+    index, _, _ = _bin_tiles(proj, 4, 3, 16, 64)
+    rows = sorted({t // 4 for t in range(12) if (index[t] == 0).any()})
+    assert rows == [1], f"binned into tile rows {rows}"
+    out = rasterize(*params, V, K, W, H)
+    ref = rasterize_dense(*[p.detach() for p in params], V, K, W, H)
+    torch.testing.assert_close(out.features, ref[0])
+    torch.testing.assert_close(out.alpha, ref[2])
+
+
 def test_bad_inputs_name_the_problem():
     params = random_scene(4, 3)
     V, K = torch.eye(4, dtype=F64), intrinsics()

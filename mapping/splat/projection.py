@@ -8,7 +8,9 @@ Gaussians near the image border bounded).
 
 Screen extent: a pixel is only composited where alpha = o * exp(-0.5 d^T conic d) >= 1/255, which
 can only happen within |d| <= sqrt(2 ln(255 o) * lambda_max). The radius is the ceil of that (<= 3.33
-sigma; 3DGS uses a flat 3 sigma), so tile binning drops no pixel that the dense rule would keep.
+sigma; 3DGS uses a flat 3 sigma). Tiles are binned by the tighter box around that ellipse
+(half-widths sqrt(2 ln(255 o) * cov_xx), sqrt(2 ln(255 o) * cov_yy)), which still holds every pixel
+the dense rule would keep: an elongated splat at an angle spans fewer tiles than its circle.
 """
 
 from __future__ import annotations
@@ -29,12 +31,15 @@ class Projection:
     depths: (N,) camera z in metres.
     radii: (N,) int64 screen radius in pixels; 0 = culled (behind near, beyond far, off-screen,
         or opacity < 1/255).
+    extents: (N, 2) half-width and half-height in pixels of the box around the ellipse where alpha
+        >= 1/255 (tighter than the radius for elongated splats; what tiles are binned by); 0 = culled.
     """
 
     means2d: torch.Tensor
     conics: torch.Tensor
     depths: torch.Tensor
     radii: torch.Tensor
+    extents: torch.Tensor
 
 
 def quat_to_rotmat(quats: torch.Tensor) -> torch.Tensor:
@@ -107,12 +112,15 @@ def project_gaussians(
         lam_max = mid + torch.sqrt(torch.clamp(mid * mid - det, min=0.1))
         log_term = 2.0 * torch.log(torch.clamp(opacities / ALPHA_MIN, min=1.0))
         radii = torch.ceil(torch.sqrt(log_term * lam_max)).to(torch.int64)
+        # The ellipse d^T cov^-1 d <= log_term spans sqrt(log_term * cov_xx) by sqrt(log_term * cov_yy).
+        extents = torch.sqrt(log_term[:, None] * torch.stack([a, c], -1).detach())
         on_screen = (
-            (means2d[:, 0] + radii > 0)
-            & (means2d[:, 0] - radii < width)
-            & (means2d[:, 1] + radii > 0)
-            & (means2d[:, 1] - radii < height)
+            (means2d[:, 0] + extents[:, 0] > 0)
+            & (means2d[:, 0] - extents[:, 0] < width)
+            & (means2d[:, 1] + extents[:, 1] > 0)
+            & (means2d[:, 1] - extents[:, 1] < height)
         )
         keep = in_depth & on_screen & (opacities >= ALPHA_MIN) & (det > 0)
         radii = torch.where(keep, radii, torch.zeros_like(radii))
-    return Projection(means2d=means2d, conics=conics, depths=z, radii=radii)
+        extents = torch.where(keep[:, None], extents, torch.zeros_like(extents))
+    return Projection(means2d=means2d, conics=conics, depths=z, radii=radii, extents=extents)

@@ -146,12 +146,12 @@ def _bin_tiles(
     with torch.no_grad():
         vis = torch.nonzero(proj.radii > 0).squeeze(1)
         vis = vis[torch.argsort(proj.depths.detach()[vis], stable=True)]  # near to far
-        r = proj.radii[vis].to(proj.means2d.dtype)
+        ext = proj.extents[vis].to(proj.means2d.dtype)
         uv = proj.means2d.detach()[vis]
-        x0 = torch.clamp(torch.floor((uv[:, 0] - r) / tile_size), 0, tiles_x - 1).long()
-        x1 = torch.clamp(torch.floor((uv[:, 0] + r) / tile_size), 0, tiles_x - 1).long()
-        y0 = torch.clamp(torch.floor((uv[:, 1] - r) / tile_size), 0, tiles_y - 1).long()
-        y1 = torch.clamp(torch.floor((uv[:, 1] + r) / tile_size), 0, tiles_y - 1).long()
+        x0 = torch.clamp(torch.floor((uv[:, 0] - ext[:, 0]) / tile_size), 0, tiles_x - 1).long()
+        x1 = torch.clamp(torch.floor((uv[:, 0] + ext[:, 0]) / tile_size), 0, tiles_x - 1).long()
+        y0 = torch.clamp(torch.floor((uv[:, 1] - ext[:, 1]) / tile_size), 0, tiles_y - 1).long()
+        y1 = torch.clamp(torch.floor((uv[:, 1] + ext[:, 1]) / tile_size), 0, tiles_y - 1).long()
         nx, ny = x1 - x0 + 1, y1 - y0 + 1
         counts = nx * ny
         owner = torch.repeat_interleave(torch.arange(vis.numel(), device=dev), counts)  # rank in depth order
