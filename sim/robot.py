@@ -54,6 +54,7 @@ class SimRobot:
             [self.left_drive, self.right_drive, self.torso_controller],
             rate_hz=EMULATOR_RATE_HZ,
             on_tick=self._tick,
+            stall_s=cfg.hardware.torso.timeout_s,
         )
         self._base: CanopenBase | None = None
         self._torso: SerialTorso | None = None

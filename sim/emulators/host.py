@@ -14,8 +14,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
-STALL_S = 0.1  # a tick interval this long would cost a driver a serial timeout (robot.yaml torso.timeout_s)
-
 
 class Emulator(Protocol):
     def update(self, dt: float) -> None: ...
@@ -25,12 +23,16 @@ class Emulator(Protocol):
 class HostStats:
     ticks: int = 0
     late_ticks: int = 0  # ticks that started more than one period after the previous one
-    stalls: int = 0  # intervals over STALL_S: the whole process was held up (CPU, interpreter lock)
+    stalls: int = 0  # intervals over stall_s: the whole process was held up (CPU, interpreter lock)
     max_dt: float = 0.0  # s, the longest interval between ticks
 
 
 class EmulatorHost:
-    """Calls each emulator's ``update(dt)`` then ``on_tick(dt)`` at ``rate_hz`` on a daemon thread."""
+    """Calls each emulator's ``update(dt)`` then ``on_tick(dt)`` at ``rate_hz`` on a daemon thread.
+
+    stall_s: a tick interval this long is counted as a stall (pass the drivers' reply timeout, e.g.
+    robot.yaml ``hardware.torso.timeout_s``: a stall that long costs a driver a timeout).
+    """
 
     def __init__(
         self,
@@ -38,9 +40,13 @@ class EmulatorHost:
         rate_hz: float = 200.0,
         on_tick: Callable[[float], None] | None = None,
         max_dt: float = 0.05,
+        stall_s: float = 0.1,
     ) -> None:
         if not rate_hz > 0:
             raise ValueError(f"rate_hz must be positive, got {rate_hz}")
+        if not stall_s > 0:
+            raise ValueError(f"stall_s must be positive, got {stall_s}")
+        self.stall_s = stall_s
         self.emulators = list(emulators)
         self.period = 1.0 / rate_hz
         self.on_tick = on_tick
@@ -97,7 +103,7 @@ class EmulatorHost:
                 last = now
                 if dt > 1.5 * self.period:
                     self.stats.late_ticks += 1
-                if dt > STALL_S:
+                if dt > self.stall_s:
                     self.stats.stalls += 1
                 self.stats.max_dt = max(self.stats.max_dt, dt)
                 dt = min(dt, self.max_dt)
