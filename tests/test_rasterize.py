@@ -265,6 +265,24 @@ def test_an_elongated_splat_is_binned_by_its_box_not_its_circle():
     torch.testing.assert_close(out.alpha, ref[2])
 
 
+@pytest.mark.parametrize("pose", POSES)
+def test_frustum_candidates_keep_every_gaussian_the_projection_keeps(pose):
+    """The cheap pre-projection bound is conservative (every Gaussian with a radius > 0 is a candidate,
+    including large ones just off the image edge) and still culls most of a scene around the camera."""
+    from mapping.splat.projection import frustum_candidates, project_gaussians
+
+    params = [p.detach() for p in random_scene(4000, 3, seed=11)]
+    with torch.no_grad():
+        params[2][:500] *= 8.0  # some large splats, whose footprint reaches in from off-screen
+        params[0][:] *= 3.0  # a cloud larger than the view
+    V, K = look_at(*pose), intrinsics()
+    proj = project_gaussians(*params[:4], V, K, W, H)
+    ids = frustum_candidates(params[0], params[2], params[3], V, K, W, H)
+    visible = set(torch.nonzero(proj.radii > 0).squeeze(1).tolist())
+    assert visible <= set(ids.tolist())
+    assert len(ids) < 0.6 * len(params[0]) and len(visible) > 50
+
+
 def test_bad_inputs_name_the_problem():
     params = random_scene(4, 3)
     V, K = torch.eye(4, dtype=F64), intrinsics()

@@ -61,6 +61,48 @@ def quat_to_rotmat(quats: torch.Tensor) -> torch.Tensor:
     ).reshape(-1, 3, 3)
 
 
+def frustum_candidates(
+    means: torch.Tensor,
+    scales: torch.Tensor,
+    opacities: torch.Tensor,
+    viewmat: torch.Tensor,
+    K: torch.Tensor,
+    width: int,
+    height: int,
+    near: float = 0.05,
+    far: float = 100.0,
+    eps2d: float = 0.3,
+) -> torch.Tensor:
+    """(K,) int64 ascending indices of the Gaussians that :func:`project_gaussians` may give a radius
+    > 0; every other one it would cull. A cheap bound (no covariance, no gradients) so that only the
+    candidates are projected: the screen std-dev is at most max(scale) * |J|, where the Jacobian's norm
+    is at most max(fx, fy) / z * sqrt(1 + (x/z)^2 + (y/z)^2) with the projection's clamped ratios, and
+    the radius adds what its eigenvalue clamp can (sqrt(0.1)) and a pixel for rounding.
+    """
+    with torch.no_grad():
+        R, t = viewmat[:3, :3], viewmat[:3, 3]
+        x, y, z = (means @ R.T + t).unbind(-1)
+        in_depth = (z > near) & (z < far)
+        z_safe = torch.where(in_depth, z, torch.ones_like(z))
+        fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+        tan_fovx, tan_fovy = 0.5 * width / fx, 0.5 * height / fy
+        rx = torch.clamp(x / z_safe, -(cx / fx + 0.3 * tan_fovx), (width - cx) / fx + 0.3 * tan_fovx)
+        ry = torch.clamp(y / z_safe, -(cy / fy + 0.3 * tan_fovy), (height - cy) / fy + 0.3 * tan_fovy)
+        sigma = scales.max(dim=1).values * torch.maximum(fx, fy) / z_safe * torch.sqrt(1 + rx * rx + ry * ry)
+        log_term = 2.0 * torch.log(torch.clamp(opacities / ALPHA_MIN, min=1.0))
+        r = torch.sqrt(log_term * (sigma * sigma + eps2d + 0.1**0.5)) + 1.0
+        u, v = fx * x / z_safe + cx, fy * y / z_safe + cy
+        keep = (
+            in_depth
+            & (opacities >= ALPHA_MIN)
+            & (u + r > 0)
+            & (u - r < width)
+            & (v + r > 0)
+            & (v - r < height)
+        )
+        return torch.nonzero(keep).squeeze(1)
+
+
 def project_gaussians(
     means: torch.Tensor,
     quats: torch.Tensor,

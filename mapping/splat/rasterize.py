@@ -24,7 +24,7 @@ import torch
 
 from mapping.splat import blend
 from mapping.splat.blend import blend_tiles
-from mapping.splat.projection import Projection, project_gaussians
+from mapping.splat.projection import Projection, frustum_candidates, project_gaussians
 
 BACKENDS = ("auto", "torch", "gsplat")
 
@@ -250,18 +250,28 @@ def _rasterize_torch(
     means, quats, scales, opacities, features, viewmat, K, width, height,
     near, far, background, tile_size, max_per_tile, blend_kernel,
 ) -> RasterOutput:  # fmt: skip
-    proj = project_gaussians(means, quats, scales, opacities, viewmat, K, width, height, near, far)
-    if proj.means2d.requires_grad:
-        proj.means2d.retain_grad()
+    # Only the frustum's candidates are projected (most of a room is out of any one view); means2d and
+    # radii are scattered back to all N rows, so meta.means2d.grad is the view-space gradient of each.
+    n = means.shape[0]
+    ids = frustum_candidates(means, scales, opacities, viewmat, K, width, height, near, far)
+    proj = project_gaussians(
+        means[ids], quats[ids], scales[ids], opacities[ids], viewmat, K, width, height, near, far
+    )
+    means2d = means.new_zeros(n, 2).index_copy(0, ids, proj.means2d)
+    if means2d.requires_grad:
+        means2d.retain_grad()
+    radii = proj.radii.new_zeros(n).index_copy(0, ids, proj.radii)
     tiles_x, tiles_y = -(-width // tile_size), -(-height // tile_size)
     index, overflow_pairs, overflow_tiles = _bin_tiles(proj, tiles_x, tiles_y, tile_size, max_per_tile)
+    gauss = torch.cat([ids, ids.new_full((1,), n)])[index]  # (T, M) Gaussian ids; padding -> n
 
-    # Row N is a transparent sentinel for padded slots (it also keeps N = 0 scenes in the graph).
+    # Row N (K for the candidates' rows) is a transparent sentinel for padded slots (it also keeps
+    # N = 0 scenes in the graph).
     c = features.shape[1]
-    uv = _with_sentinel(proj.means2d)[index]  # (T, M, 2)
+    uv = _with_sentinel(means2d)[gauss]  # (T, M, 2)
     conic = _with_sentinel(proj.conics)[index]  # (T, M, 3)
-    opac = _with_sentinel(opacities)[index]  # (T, M)
-    values = _with_sentinel(torch.cat([features, proj.depths[:, None]], dim=1))[index]  # (T, M, C + 1)
+    opac = _with_sentinel(opacities)[gauss]  # (T, M)
+    values = _with_sentinel(torch.cat([features[ids], proj.depths[:, None]], dim=1))[index]  # (T, M, C + 1)
 
     dev = means.device
     ty, tx = torch.meshgrid(
@@ -289,9 +299,9 @@ def _rasterize_torch(
         feats = feats + (1.0 - alpha)[..., None] * background
     depth = torch.where(alpha > 0, img[..., c] / torch.clamp(alpha, min=1e-10), torch.zeros_like(alpha))
     meta = RasterMeta(
-        means2d=proj.means2d,
-        radii=proj.radii,
-        visible=int((proj.radii > 0).sum()),
+        means2d=means2d,
+        radii=radii,
+        visible=int((radii > 0).sum()),
         overflow_pairs=overflow_pairs,
         overflow_tiles=overflow_tiles,
         backend="torch",
