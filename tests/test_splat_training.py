@@ -80,6 +80,27 @@ def test_model_append_and_keep_keep_adam_state_aligned():
     assert torch.equal(model.opacities.detach(), opac[mask])
 
 
+def test_load_tensors_never_keeps_moments_of_another_row_count():
+    """Tensors without Adam moments reset them (stale ones of another size made the fused Adam read
+    out of bounds: a segfault); saved moments of the wrong shape are refused, naming the tensor."""
+    from mapping.splat.model import PARAM_NAMES
+
+    model = GaussianModel(TrainerConfig().lrs)
+    model.append(model.new_rows(torch.rand(5, 3), torch.full((5,), 0.02), torch.rand(5, 3), 0.5))
+    (model.means.sum() + model.opacities.sum()).backward()
+    model.optimizer.step()
+    bigger = {n: torch.cat([model.params[n].detach()] * 3) for n in PARAM_NAMES}
+    model.load_tensors(bigger)
+    assert len(model) == 15 and not model.optimizer.state.get(model.params["means"])
+    (model.means.sum() + model.opacities.sum()).backward()
+    model.optimizer.step()  # fresh moments of 15 rows
+    assert model.optimizer.state[model.params["means"]]["exp_avg"].shape == (15, 3)
+    saved = model.tensors()
+    saved["adam.means.exp_avg"] = saved["adam.means.exp_avg"][:4]
+    with pytest.raises(ValueError, match=r"adam\.means\.exp_avg has shape \(4, 3\), expected \(15, 3\)"):
+        model.load_tensors(saved)
+
+
 # Losses -------------------------------------------------------------------------------------------
 def test_losses():
     img = torch.rand(30, 40, 3)

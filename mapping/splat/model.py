@@ -267,10 +267,19 @@ class GaussianModel:
                     f"saved {name} has shape {tuple(value.shape)}, "
                     f"expected (N, {tuple(self.params[name].shape[1:])})"
                 )
+            # Moments of another row count would be read out of bounds by the fused Adam kernel: without
+            # saved ones the parameter starts fresh; saved ones must match it.
             self._replace(name, value, lambda s: s)
+            self.optimizer.state.pop(self.params[name], None)
             if f"adam.{name}.exp_avg" in tensors:
+                moments = {k: tensors[f"adam.{name}.{k}"] for k in ("exp_avg", "exp_avg_sq")}
+                for k, moment in moments.items():
+                    if moment.shape != value.shape:
+                        raise ValueError(
+                            f"saved adam.{name}.{k} has shape {tuple(moment.shape)}, "
+                            f"expected {tuple(value.shape)} (that of {name})"
+                        )
                 self.optimizer.state[self.params[name]] = {
                     "step": torch.tensor(float(tensors[f"adam.{name}.step"].item())),
-                    "exp_avg": tensors[f"adam.{name}.exp_avg"].clone(),
-                    "exp_avg_sq": tensors[f"adam.{name}.exp_avg_sq"].clone(),
+                    **{k: moment.clone() for k, moment in moments.items()},
                 }
