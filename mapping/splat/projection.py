@@ -61,6 +61,17 @@ def quat_to_rotmat(quats: torch.Tensor) -> torch.Tensor:
     ).reshape(-1, 3, 3)
 
 
+def _clamped_ratios(
+    x: torch.Tensor, y: torch.Tensor, z: torch.Tensor, K: torch.Tensor, width: int, height: int
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """x/z and y/z clamped to 1.3x the field of view (where the EWA Jacobian is evaluated)."""
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    tan_fovx, tan_fovy = 0.5 * width / fx, 0.5 * height / fy
+    rx = torch.clamp(x / z, -(cx / fx + 0.3 * tan_fovx), (width - cx) / fx + 0.3 * tan_fovx)
+    ry = torch.clamp(y / z, -(cy / fy + 0.3 * tan_fovy), (height - cy) / fy + 0.3 * tan_fovy)
+    return rx, ry
+
+
 def frustum_candidates(
     means: torch.Tensor,
     scales: torch.Tensor,
@@ -85,9 +96,7 @@ def frustum_candidates(
         in_depth = (z > near) & (z < far)
         z_safe = torch.where(in_depth, z, torch.ones_like(z))
         fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
-        tan_fovx, tan_fovy = 0.5 * width / fx, 0.5 * height / fy
-        rx = torch.clamp(x / z_safe, -(cx / fx + 0.3 * tan_fovx), (width - cx) / fx + 0.3 * tan_fovx)
-        ry = torch.clamp(y / z_safe, -(cy / fy + 0.3 * tan_fovy), (height - cy) / fy + 0.3 * tan_fovy)
+        rx, ry = _clamped_ratios(x, y, z_safe, K, width, height)
         sigma = scales.max(dim=1).values * torch.maximum(fx, fy) / z_safe * torch.sqrt(1 + rx * rx + ry * ry)
         log_term = 2.0 * torch.log(torch.clamp(opacities / ALPHA_MIN, min=1.0))
         r = torch.sqrt(log_term * (sigma * sigma + eps2d + 0.1**0.5)) + 1.0
@@ -133,9 +142,8 @@ def project_gaussians(
     cov_cam = m @ m.transpose(1, 2)  # (N, 3, 3)
 
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
-    tan_fovx, tan_fovy = 0.5 * width / fx, 0.5 * height / fy
-    tx = z_safe * torch.clamp(x / z_safe, -(cx / fx + 0.3 * tan_fovx), (width - cx) / fx + 0.3 * tan_fovx)
-    ty = z_safe * torch.clamp(y / z_safe, -(cy / fy + 0.3 * tan_fovy), (height - cy) / fy + 0.3 * tan_fovy)
+    rx, ry = _clamped_ratios(x, y, z_safe, K, width, height)
+    tx, ty = z_safe * rx, z_safe * ry
     rz = 1.0 / z_safe
     zeros = torch.zeros_like(z)
     J = torch.stack([fx * rz, zeros, -fx * tx * rz * rz, zeros, fy * rz, -fy * ty * rz * rz], -1)
