@@ -325,8 +325,9 @@ def test_matches_gsplat_on_cuda():
 def test_pixel_weights_composite_to_the_rasterized_image(kernel):
     """Weights at chosen pixels reproduce the render there (capped tiles included); max_per_pixel
     keeps the front-most Gaussians, so truncated weights sum to less than alpha."""
-    params = [p.detach().float() for p in random_scene(400, 5, seed=11)]
+    params = [p.detach().float() for p in random_scene(600, 5, seed=11)]
     means, quats, scales, opac, feats = params
+    means[:200, 0] = -6.0  # behind the camera: culled before projection, and first, so ids shift
     V, K = look_at(*POSES[1], dtype=torch.float32), intrinsics(torch.float32)
     full = rasterize(means, quats, scales, opac, feats, V, K, W, H, max_per_tile=64, blend_kernel=kernel)
     assert full.meta.overflow_pairs > 0  # some tiles dropped their farthest Gaussians

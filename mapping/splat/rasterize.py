@@ -223,22 +223,34 @@ def pixel_weights(
         0 <= int(u.min()) and int(u.max()) < width and 0 <= int(v.min()) and int(v.max()) < height
     ):
         raise ValueError(f"pixels must lie inside the {width}x{height} image")
-    proj = project_gaussians(means, quats, scales, opacities, viewmat, K, width, height, near, far)
+    ids, proj = _project_candidates(means, quats, scales, opacities, viewmat, K, width, height, near, far)
     tiles_x, tiles_y = -(-width // tile_size), -(-height // tile_size)
     index, _, _ = _bin_tiles(proj, tiles_x, tiles_y, tile_size, max_per_tile)
     tile = (v // tile_size) * tiles_x + u // tile_size
     pix = torch.stack([u, v], dim=1).to(means.dtype) + 0.5
     slot, w, t_final = blend.pixel_weights(
         pix, tile, _with_sentinel(proj.means2d)[index], _with_sentinel(proj.conics)[index],
-        _with_sentinel(opacities)[index], max_per_pixel, kernel=blend_kernel,
+        _with_sentinel(opacities[ids])[index], max_per_pixel, kernel=blend_kernel,
     )  # fmt: skip
     row, k = torch.nonzero(slot >= 0, as_tuple=True)
-    gaussian = index[tile[row], slot[row, k]]
+    candidate = index[tile[row], slot[row, k]]
     weight = w[row, k]
     wsum = w.sum(dim=1)
-    zsum = torch.zeros_like(wsum).index_add_(0, row, weight * proj.depths[gaussian])
+    zsum = torch.zeros_like(wsum).index_add_(0, row, weight * proj.depths[candidate])
     depth = torch.where(wsum > 0, zsum / wsum.clamp(min=1e-10), torch.zeros_like(wsum))
-    return PixelWeights(row, gaussian, weight, 1.0 - t_final, depth)
+    return PixelWeights(row, ids[candidate], weight, 1.0 - t_final, depth)
+
+
+def _project_candidates(
+    means, quats, scales, opacities, viewmat, K, width, height, near, far
+) -> tuple[torch.Tensor, Projection]:  # fmt: skip
+    """Project only the frustum's candidates (most of a room is out of any one view): their indices
+    (K,) into the N Gaussians and their projection (K rows)."""
+    ids = frustum_candidates(means, scales, opacities, viewmat, K, width, height, near, far)
+    proj = project_gaussians(
+        means[ids], quats[ids], scales[ids], opacities[ids], viewmat, K, width, height, near, far
+    )
+    return ids, proj
 
 
 def _with_sentinel(t: torch.Tensor) -> torch.Tensor:
@@ -250,13 +262,10 @@ def _rasterize_torch(
     means, quats, scales, opacities, features, viewmat, K, width, height,
     near, far, background, tile_size, max_per_tile, blend_kernel,
 ) -> RasterOutput:  # fmt: skip
-    # Only the frustum's candidates are projected (most of a room is out of any one view); means2d and
-    # radii are scattered back to all N rows, so meta.means2d.grad is the view-space gradient of each.
+    # means2d and radii are scattered back to all N rows, so meta.means2d.grad is the view-space
+    # gradient of each Gaussian.
     n = means.shape[0]
-    ids = frustum_candidates(means, scales, opacities, viewmat, K, width, height, near, far)
-    proj = project_gaussians(
-        means[ids], quats[ids], scales[ids], opacities[ids], viewmat, K, width, height, near, far
-    )
+    ids, proj = _project_candidates(means, quats, scales, opacities, viewmat, K, width, height, near, far)
     means2d = means.new_zeros(n, 2).index_copy(0, ids, proj.means2d)
     if means2d.requires_grad:
         means2d.retain_grad()
