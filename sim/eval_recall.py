@@ -332,6 +332,7 @@ def run_recall(args: argparse.Namespace) -> int:
         evidence = load_crop_evidence(args.map, cfg.language, encoder)
         info = {"map": str(args.map)}
     else:
+        ended: list[str] = []
         if args.recording is not None:
             from sim.eval_recon import recording_records
 
@@ -347,10 +348,14 @@ def run_recall(args: argparse.Namespace) -> int:
             records = scene_frames(
                 cfg, scene=args.scene, traversal=args.traversal, capture_hz=args.capture_hz,
                 downscale=args.downscale, max_duration_s=args.max_duration, with_truth=True, log=log,
+                on_end=ended.append,
             )  # fmt: skip
         lmap, align, info, evidence = build_map(
             cfg, records, train_s=args.train_seconds, save_to=args.save_map, log=log
         )
+        # why the live traversal ended ("completed", "time limit", "hardware fault: ..."): a map of
+        # a traversal cut short must not pass for a complete one
+        info["traversal_end"] = ended[0] if ended else None
     settings = RecallSettings(seed=args.seed)
     evidence = None if args.field_only else evidence
     result = evaluate_recall(cfg, args.scene, lmap, align, settings, log, evidence)
