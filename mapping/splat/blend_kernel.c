@@ -78,8 +78,7 @@ void blend_forward(int64_t t0, int64_t t1, int64_t P, int64_t M, int64_t C, cons
       for (int64_t m = 0; m < M && n_live > 0; m++) {
         const float op = op_t[m];
         if (op <= 0.0f) continue;
-        if (op <= 1.0f && !lane_powers(px, py, uv_t + 2 * m, co_t + 3 * m, live, power)) continue;
-        if (op > 1.0f) lane_powers(px, py, uv_t + 2 * m, co_t + 3 * m, live, power);
+        if (!lane_powers(px, py, uv_t + 2 * m, co_t + 3 * m, live, power) && op <= 1.0f) continue;
         const float *f = val_t + m * C;
         for (int l = 0; l < n; l++) {
           if (!live[l] || (power[l] < POWER_MIN && op <= 1.0f)) continue;
