@@ -347,9 +347,14 @@ def _check_square(base: CanopenBase, probe: _Probe, side: float) -> tuple[str, d
     start = base.odometry()
     truth0 = probe.true_pose()
     t0 = time.monotonic()
-    for _ in range(4):
-        _straight(base, side, CRUISE_V + 0.1, lim.max_accel)
-        _turn(base, math.pi / 2, TURN_RATE, lim.max_alpha)
+    # Each side drives to a corner, and each corner turns to a heading, fixed relative to the start, so
+    # an overshoot under a late command (a loaded machine) is corrected later, not summed.
+    corner = (start.x, start.y)
+    for k in range(4):
+        heading = start.yaw + k * math.pi / 2
+        corner = (corner[0] + side * math.cos(heading), corner[1] + side * math.sin(heading))
+        _straight(base, corner, heading, CRUISE_V + 0.1, lim.max_accel)
+        _turn_to(base, heading + math.pi / 2, TURN_RATE, lim.max_alpha)
     base.stop()
     _wait_rest(base, probe)
     end = base.odometry()
@@ -384,37 +389,47 @@ def _check_square(base: CanopenBase, probe: _Probe, side: float) -> tuple[str, d
     return detail, figures
 
 
-def _straight(base: CanopenBase, dist: float, v_max: float, accel: float) -> None:
-    """Drive ``dist`` m forward holding the start heading; brake so as to stop at the end."""
+def _straight(
+    base: CanopenBase, corner: tuple[float, float], yaw0: float, v_max: float, accel: float
+) -> None:
+    """Drive along heading ``yaw0`` until abeam of ``corner`` (odometry frame, m, rad), braking to stop there.
+
+    Steers back onto the line through ``corner`` so a sideways offset left by the previous side closes.
+    """
+    c, s = math.cos(yaw0), math.sin(yaw0)
     o = base.odometry()
-    x0, y0, yaw0 = o.x, o.y, o.yaw
-    deadline = time.monotonic() + 3 * dist / v_max + 5.0
+    dist = (corner[0] - o.x) * c + (corner[1] - o.y) * s
+    deadline = time.monotonic() + 3 * abs(dist) / v_max + 5.0
     while time.monotonic() < deadline:
         o = base.odometry()
-        along = (o.x - x0) * math.cos(yaw0) + (o.y - y0) * math.sin(yaw0)
-        remaining = dist - along
+        remaining = (corner[0] - o.x) * c + (corner[1] - o.y) * s
         if remaining <= 0.002:
             break
+        cross = -(o.x - corner[0]) * s + (o.y - corner[1]) * c  # left of the line, m
         v = min(v_max, math.sqrt(2 * 0.8 * accel * remaining) + 0.02)
-        base.command(v, 2.0 * wrap_angle(yaw0 - o.yaw))
+        w = max(-0.5, min(0.5, 2.0 * wrap_angle(yaw0 - o.yaw) - 3.0 * cross))
+        base.command(v, w)
         time.sleep(COMMAND_PERIOD_S)
     else:
-        raise CheckFailed(f"driving {dist} m straight did not finish")
+        raise CheckFailed(f"driving {dist:.2f} m straight did not finish")
     base.command(0.0, 0.0)
 
 
-def _turn(base: CanopenBase, angle: float, w_max: float, alpha: float) -> None:
-    """Turn ``angle`` rad counter-clockwise in place; brake so as to stop at the end."""
-    start = base.odometry().yaw
-    deadline = time.monotonic() + 3 * angle / w_max + 5.0
+def _turn_to(base: CanopenBase, target: float, w_max: float, alpha: float) -> None:
+    """Turn in place to heading ``target`` (odometry frame, rad), braking so as to stop on it.
+
+    The command is signed, so an overshoot (a late stop command) is turned back.
+    """
+    deadline = time.monotonic() + 3 * abs(wrap_angle(target - base.odometry().yaw)) / w_max + 5.0
     while time.monotonic() < deadline:
-        remaining = angle - wrap_angle(base.odometry().yaw - start)
-        if remaining <= 0.003:
+        error = wrap_angle(target - base.odometry().yaw)
+        if abs(error) <= 0.003:
             break
-        base.command(0.0, min(w_max, math.sqrt(2 * 0.8 * alpha * remaining) + 0.05))
+        w = min(w_max, math.sqrt(2 * 0.8 * alpha * abs(error)) + 0.05)
+        base.command(0.0, math.copysign(w, error))
         time.sleep(COMMAND_PERIOD_S)
     else:
-        raise CheckFailed(f"turning {math.degrees(angle):.0f} deg did not finish")
+        raise CheckFailed(f"turning to {math.degrees(target):.0f} deg did not finish")
     base.command(0.0, 0.0)
 
 
