@@ -144,5 +144,9 @@ class Torso(ABC):
     @abstractmethod
     def status(self) -> DeviceStatus: ...
 
+    @abstractmethod
+    def reset(self) -> None:
+        """Clear a latched fault (the lift comes back stopped); raises again if the cause persists."""
+
     def close(self) -> None:  # noqa: B027 - optional hook
         """Stop and release the port."""

@@ -17,7 +17,7 @@ Subscribes: ``/cmd_vel`` (geometry_msgs/Twist: linear.x m/s, angular.z rad/s) in
 ``base.command_timeout_s`` the node stops the base itself, whatever driver it wraps.
 ``/torso_controller/command`` (std_msgs/Float64, target height m) into ``Torso.move_to``.
 ``/base/control`` (std_msgs/String: ``enable``, ``stop``, ``estop``, ``reset_estop``, ``reset``)
-and ``/torso/control`` (``home``, ``stop``).
+and ``/torso/control`` (``home``, ``stop``, ``reset``).
 
 Captures run on the thread that calls :meth:`RobotNode.run` (a simulated rig renders with a GL
 context bound to the thread that started it); ROS callbacks run on an executor thread.
@@ -66,7 +66,7 @@ TOPIC_TORSO_COMMAND = "/torso_controller/command"
 TOPIC_BASE_STATUS, TOPIC_TORSO_STATUS = "/base/status", "/torso/status"
 TOPIC_BASE_CONTROL, TOPIC_TORSO_CONTROL = "/base/control", "/torso/control"
 BASE_CONTROLS = ("enable", "stop", "estop", "reset_estop", "reset")
-TORSO_CONTROLS = ("home", "stop")
+TORSO_CONTROLS = ("home", "stop", "reset")
 
 
 def camera_topics(camera: str) -> dict[str, str]:

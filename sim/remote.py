@@ -100,6 +100,9 @@ class _RemoteTorso(Torso):
     def status(self) -> DeviceStatus:
         return self._ch.call("torso", "status")
 
+    def reset(self) -> None:
+        self._ch.call("torso", "reset")
+
 
 class _RemoteRig(CameraRig):
     def __init__(self, ch: _Channel, names: list[str]) -> None:

@@ -42,7 +42,7 @@ from scipy import ndimage
 
 from hardware.config import RobotConfig
 from hardware.diff_drive import planar_pose
-from hardware.errors import HardwareFault
+from hardware.errors import HardwareFault, SerialProtocolError
 from hardware.interfaces import Base, CameraRig, Torso
 from nav.coverage import coverage_gain
 from nav.follower import PathFollower, rotate_in_place
@@ -170,11 +170,16 @@ class FindObjectSettings:
     verify_frames: fresh captures to integrate after the torso moved, before verifying.
     verify_depth_tolerance_m: how far in front of the object an observed depth may be before the
     object counts as occluded in the front view.
-    reapproach_m: when the verify re-query moves the object by more than this, plan once more.
+    reapproach_m / max_reapproaches: when the verify re-query moves the object by more than
+    ``reapproach_m``, plan again to the new point, up to ``max_reapproaches`` times (an accepted
+    verification counts only within ``reapproach_m`` of the point planned for, after a re-approach
+    within ``verify_match_m``: from a decoy's standoff the real kettle was in view 4.7 m farther on,
+    from a second decoy's too).
     verify_backoff_m: how much farther than the standoff the robot may back off to see an object
     that is below (or above) the front camera's view there at every torso height;
     verify_match_m: how close the 3D point under the front view's relevancy peak must be to the
     re-queried object point for the peak to count as seeing it.
+    torso_link_resets: torso link faults (no valid reply in time) reset per run before one ends it.
     reface_deg: after an accepted verification the robot turns to face the re-queried point when its
     heading is more than this off.
     language_steps_per_scan / train_wait_s / requery_s: after the first scan the robot stands still
@@ -205,7 +210,9 @@ class FindObjectSettings:
     verify_depth_tolerance_m: float = 0.25
     verify_torso_candidates: int = 9
     reapproach_m: float = 0.3
+    max_reapproaches: int = 2
     verify_match_m: float = 0.4
+    torso_link_resets: int = 1
     verify_backoff_m: float = 2.0
     reface_deg: float = 10.0
     language_steps_per_scan: int = 400
@@ -339,6 +346,7 @@ class _Run:
         self.candidates: list = []  # the last query's candidates (point (3,), score), best first
         self.rejected: list[np.ndarray] = []  # found points (3,) that close views did not confirm
         self.stops = 0  # exploration stops made
+        self.torso_resets = 0  # torso link faults reset (_recover_torso)
         self.drive_failure = ""  # why the last exploring drive could not start
         nav = self.cfg.navigation
         if goal.standoff_m is not None:  # a requested standoff: keep the band's width around it
@@ -455,7 +463,7 @@ class _Run:
         point = None if self.world.stats().gaussians == 0 else self._localize(final=False)
         if point is None:
             point = self._scan_and_explore()
-        reapproached = False  # one re-approach when verification moves the object
+        reapproaches = 0  # when verification moves the object (max_reapproaches)
         while True:
             self.result_point = point
             self._approach(point)
@@ -464,20 +472,29 @@ class _Run:
             if v is None:
                 v = self._verify(point)
             self.skill.last_verification = v
-            if v.accepted:
+            moved_m = 0.0 if v.point is None else float(np.linalg.norm(v.point - point))
+            # Accepted where the standoff was planned for (the object is in view from here, but from
+            # a standoff 4.7 m off the kettle it was in view too: the decoy planned for was not).
+            limit = self.s.verify_match_m if reapproaches else self.s.reapproach_m
+            if v.accepted and moved_m <= limit:
                 if v.point is not None:
                     self._face(v.point)
                 return True
-            moved = v.point is not None and np.linalg.norm(v.point - point) > self.s.reapproach_m
-            if not reapproached and moved:
-                point, reapproached = v.point, True
+            if reapproaches < self.s.max_reapproaches and moved_m > self.s.reapproach_m:
+                self.enter("plan", f"the re-query places it {moved_m:.2f} m from the point planned for")
+                point, reapproaches = v.point, reapproaches + 1
                 continue
+            if v.accepted:
+                raise _Stop(
+                    ErrorCode.VERIFICATION_FAILED,
+                    f"verification failed: the re-query moved the object again, by {moved_m:.2f} m",
+                )
             if v.point is None and self.goal.explore_if_not_found:
                 # With the views from close by the map no longer finds it there: a match from afar
                 # that was something else. Search on (the exploration budget carries over).
                 self.rejected.append(np.asarray(point, float))
                 self.enter("scan", f"not confirmed from close by ({v.reason}): searching on")
-                point, reapproached = self._explore(), False
+                point, reapproaches = self._explore(), 0
                 continue
             raise _Stop(ErrorCode.VERIFICATION_FAILED, f"verification failed: {v.reason}")
 
@@ -565,6 +582,7 @@ class _Run:
             timeout_s=self.remaining_s(),
             torso_timeout_s=self.s.torso_timeout_s,
             on_phase=lambda msg: self.enter("scan", msg),
+            recover_torso=self._recover_torso,
         )
         if code is not ErrorCode.NONE:
             self.check()  # a timeout of the run itself, or a world model fault, says so first
@@ -768,10 +786,30 @@ class _Run:
                 if stop.code not in _PLAN_CODES or attempt == self.s.approach_attempts - 1:
                     raise
                 self.enter("plan", f"{stop.message}: choosing another standoff")
+                if stop.code is ErrorCode.NO_VALID_PATH:
+                    self._get_closer(point)
             newer = self._localize(final=False)
             if newer is not None:
                 point = newer
                 self.result_point = point
+
+    def _get_closer(self, point: np.ndarray) -> None:
+        """No path to any standoff of ``point`` (3,): the map between here and there is not yet known
+        (a first aid kit mapped from 7 m across a kitchen lay in a free region of its own). Drive to
+        the reachable free cell nearest to the object and scan there once, so the map joins up;
+        nothing when the robot is already within 0.5 m of that cell (a closed pocket stays closed)."""
+        _, inflated = self.world.occupancy(fresh=True)
+        cells = np.argwhere(self._reachable(inflated))
+        if len(cells) == 0:
+            return
+        xy = inflated.cell_to_world(cells)
+        goal = xy[np.argmin(np.linalg.norm(xy - point[:2], axis=1))]
+        if np.linalg.norm(goal - np.asarray(self.pose()[:2])) < 0.5:
+            return
+        yaw = math.atan2(point[1] - goal[1], point[0] - goal[0])
+        self.enter("plan", f"getting closer first, to ({goal[0]:.2f}, {goal[1]:.2f})")
+        if self._drive((float(goal[0]), float(goal[1]), yaw), optional=True):
+            self._scan((None,))
 
     def _drive(self, goal: Pose2D, *, optional: bool = False, phase: str | None = None) -> bool:
         """Drive to ``goal``. An ``optional`` goal (an exploration stop, a back-off pose) that cannot be
@@ -807,10 +845,22 @@ class _Run:
             height,
             cancel=self.cancel,
             timeout_s=min(self.s.torso_timeout_s, self.remaining_s()),
+            recover=self._recover_torso,
         )
         if code is not ErrorCode.NONE:
             self.check()
             raise _Stop(code, message)
+
+    def _recover_torso(self, fault: SerialProtocolError) -> None:
+        """A torso link fault (no valid reply in time; on this 2-core machine a starved process, not a
+        cut cable) gets ``torso_link_resets`` resets per run, with the base stopped; past that, or when
+        the reset gets no reply either, it ends the run (HARDWARE_FAULT)."""
+        if self.torso_resets >= self.s.torso_link_resets:
+            raise fault
+        self.torso_resets += 1
+        self._stop_base()
+        self.enter(self.phase, f"torso link fault, resetting the torso ({fault})")
+        self.skill.torso.reset()
 
     def _face(self, point: np.ndarray) -> None:
         """Turn in place to face ``point`` (3,) when the heading is more than ``reface_deg`` off: the
@@ -992,12 +1042,34 @@ def drive_to(
 
 
 def move_torso(
-    torso: Torso, height: float, *, cancel: threading.Event, timeout_s: float, tolerance_m: float = 0.01
+    torso: Torso,
+    height: float,
+    *,
+    cancel: threading.Event,
+    timeout_s: float,
+    tolerance_m: float = 0.01,
+    recover: Callable[[SerialProtocolError], None] | None = None,
 ) -> tuple[ErrorCode, str]:
     """Move the torso to ``height`` m and wait until it is within ``tolerance_m``. (NONE, message) on
-    arrival; CANCELED (the torso is stopped) or HARDWARE_FAULT when it does not get there in time."""
-    torso.move_to(height)
+    arrival; CANCELED (the torso is stopped) or HARDWARE_FAULT when it does not get there in time.
+
+    recover: called once with a torso link fault (no valid reply in time), to reset the torso or
+    raise; the move is then tried once more. Without it the fault propagates.
+    """
     t_end = time.monotonic() + timeout_s
+    try:
+        return _move_torso_until(torso, height, cancel, t_end, timeout_s, tolerance_m)
+    except SerialProtocolError as e:
+        if recover is None:
+            raise
+        recover(e)
+    return _move_torso_until(torso, height, cancel, t_end, timeout_s, tolerance_m)
+
+
+def _move_torso_until(
+    torso: Torso, height: float, cancel: threading.Event, t_end: float, timeout_s: float, tolerance_m: float
+) -> tuple[ErrorCode, str]:
+    torso.move_to(height)
     while abs((h := torso.height()) - height) > tolerance_m:
         if cancel.is_set():
             torso.stop()
@@ -1024,18 +1096,23 @@ def scan_in_place(
     torso_timeout_s: float = 15.0,
     deg_per_capture: float = 20.0,
     on_phase: Callable[[str], None] | None = None,
+    recover_torso: Callable[[SerialProtocolError], None] | None = None,
 ) -> tuple[ErrorCode, str]:
     """Turn a full circle in place at each torso height (None: where it is) while the world model
     maps, at ``omega`` rad/s or slower, so that the base turns at most ``deg_per_capture`` between
     the world model's captures (on a loaded CPU they come slowly). (NONE, message) when every turn
-    completed; the base is stopped on return."""
+    completed; the base is stopped on return. recover_torso: as :func:`move_torso`'s ``recover``."""
     t_end = time.monotonic() + timeout_s
     for h in heights:
         if h is not None:
             if on_phase:
                 on_phase(f"scanning at torso {h:.2f} m")
             code, message = move_torso(
-                torso, h, cancel=cancel, timeout_s=min(torso_timeout_s, max(0.0, t_end - time.monotonic()))
+                torso,
+                h,
+                cancel=cancel,
+                timeout_s=min(torso_timeout_s, max(0.0, t_end - time.monotonic())),
+                recover=recover_torso,
             )
             if code is not ErrorCode.NONE:
                 return code, message

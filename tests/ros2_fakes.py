@@ -92,6 +92,7 @@ class FakeTorso(Torso):
     def __init__(self, height: float = 0.1) -> None:
         self.h = height
         self.targets: list[float] = []
+        self.resets = 0
 
     def home(self) -> None:
         pass
@@ -105,6 +106,9 @@ class FakeTorso(Torso):
 
     def stop(self) -> None:
         pass
+
+    def reset(self) -> None:
+        self.resets += 1
 
     def status(self) -> DeviceStatus:
         return DeviceStatus(DriveState.READY)

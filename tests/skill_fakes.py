@@ -18,7 +18,7 @@ import numpy as np
 
 from hardware.config import RobotConfig
 from hardware.diff_drive import planar_pose
-from hardware.errors import DriveFault
+from hardware.errors import DriveFault, SerialProtocolError
 from hardware.interfaces import (
     Base,
     CameraFrame,
@@ -126,7 +126,10 @@ class FakeBase(Base):
 
 
 class FakeTorso(Torso):
-    """Moves at ``speed`` m/s (fast, so tests stay short); records the targets it was sent."""
+    """Moves at ``speed`` m/s (fast, so tests stay short); records the targets it was sent.
+
+    ``link_faults``: this many move_to calls raise a link fault (SerialProtocolError) and latch it
+    until reset(); ``dead_link``: reset() raises too. ``resets`` counts reset() calls."""
 
     def __init__(self, cfg: RobotConfig, speed: float = 2.0) -> None:
         self.cfg = cfg
@@ -134,11 +137,16 @@ class FakeTorso(Torso):
         self._h0, self._target, self._t0 = 0.0, 0.0, time.monotonic()
         self.targets: list[float] = []
         self.stuck = False
+        self.link_faults, self.dead_link, self.resets = 0, False, 0
+        self._latched = False
 
     def home(self) -> None:
         self.move_to(self.cfg.torso.min_height_m)
 
     def move_to(self, height: float) -> None:
+        if self._latched or self.link_faults > 0:
+            self._latched, self.link_faults = True, max(0, self.link_faults - 1)
+            raise SerialProtocolError("torso fault latched: no valid reply to STATUS (fake link)")
         t = self.cfg.torso
         if not t.min_height_m <= height <= t.max_height_m:
             raise ValueError(f"torso height {height} outside [{t.min_height_m}, {t.max_height_m}]")
@@ -157,7 +165,14 @@ class FakeTorso(Torso):
         self._t0 = time.monotonic()
 
     def status(self) -> DeviceStatus:
-        return DeviceStatus(DriveState.READY)
+        return DeviceStatus(DriveState.FAULT if self._latched else DriveState.READY)
+
+    def reset(self) -> None:
+        self.resets += 1
+        if self.dead_link:
+            raise SerialProtocolError("no valid reply to STOP after 4 attempt(s) (fake link)")
+        self._latched = False
+        self.stop()
 
 
 class FakeRig(CameraRig):

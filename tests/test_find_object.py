@@ -296,6 +296,24 @@ def test_no_valid_path_into_a_closed_pocket(cfg):
     assert r.goal_pose is not None  # a standoff pose exists inside the pocket; no path leads there
 
 
+def test_a_standoff_in_a_free_region_of_its_own_is_reached_by_getting_closer_first(cfg):
+    # From the start the object's table and the floor round it are mapped, the floor between is not:
+    # no path leads to any standoff until the robot drives to the edge of what it knows and scans.
+    s = Setup(cfg, start=(-2.0, -1.5, 0.0), settings=ONE_TURN)
+    s.room.set_known((-3.5, -3.5, 0.0, 3.5))
+    s.room.reveal((1.0, 0.2, 3.5, 1.8))
+
+    def reveal(pose):
+        if pose[0] > -0.5:
+            s.room.set_known(None)
+
+    s.world.on_pose = reveal
+    r = s.run(timeout_s=120.0)
+    assert r.error_code is ErrorCode.NONE and r.verified, r.message
+    assert any(m.startswith("getting closer first") for _, _, m in r.events), r.events
+    check_stopped(s.base)
+
+
 def test_timeout_stops_the_base(cfg):
     s = Setup(cfg, visible=lambda w: False, settings=FindObjectSettings(scan_omega=0.5, grid_wait_s=2.0))
     t0 = time.monotonic()
@@ -341,6 +359,26 @@ def test_drive_fault_mid_navigation_is_hardware_fault_with_base_stopped(cfg):
     r = s.run()
     assert r.error_code is ErrorCode.HARDWARE_FAULT, r.message
     assert "fault" in r.message.lower()
+
+
+def test_a_torso_link_fault_is_reset_once_and_the_mission_goes_on(cfg):
+    s = Setup(cfg, start=NEAR)
+    s.torso.link_faults = 1  # the verification's torso move finds the link fault latched
+    r = s.run()
+    assert r.error_code is ErrorCode.NONE and r.verified, r.message
+    assert s.torso.resets == 1
+    assert any("resetting the torso" in m for _, _, m in r.events), r.events
+
+
+@pytest.mark.parametrize("dead_link", [True, False])
+def test_a_torso_link_that_stays_down_is_hardware_fault_with_the_base_stopped(cfg, dead_link):
+    s = Setup(cfg, start=NEAR)
+    s.torso.dead_link = dead_link  # the reset gets no reply either
+    s.torso.link_faults = 1 if dead_link else 2  # or: the link fails again after its one reset
+    r = s.run()
+    assert r.error_code is ErrorCode.HARDWARE_FAULT and "SerialProtocolError" in r.message, r.message
+    assert s.torso.resets == 1
+    check_stopped(s.base)
 
 
 def test_world_model_fault_is_hardware_fault(cfg):
@@ -437,6 +475,41 @@ def test_a_match_not_confirmed_from_close_by_is_dropped_and_the_search_goes_on(c
     state["near_decoy"] = False
     r = s.run(explore_if_not_found=False, timeout_s=120.0)
     assert r.error_code is ErrorCode.VERIFICATION_FAILED, r.message
+
+
+@pytest.mark.parametrize("max_reapproaches", [2, 1])
+def test_an_object_seen_far_beyond_the_match_planned_for_is_approached_before_it_counts(
+    cfg, max_reapproaches
+):
+    # The map's first match is a decoy on the way; from its standoff the re-query places the object at
+    # a second decoy farther on, in view, and from there at the real one. Seen from there is not
+    # reached: the robot plans again each time and ends at the object's standoff (a kitchen mission
+    # reported success 4.7 m from the kettle this way); with one re-approach only, it fails.
+    start, obj = np.asarray(START[:2]), np.asarray(OBJECT[:2])
+    direction = (obj - start) / np.linalg.norm(obj - start)
+    chain = [np.array([*(start + d * direction), OBJECT[2]]) for d in (1.5, 2.9)] + [np.asarray(OBJECT)]
+    s = Setup(
+        cfg, object_point=tuple(chain[0]), settings=replace(ONE_TURN, max_reapproaches=max_reapproaches)
+    )
+
+    def next_one_from_close_by(pose):
+        k = next(i for i, p in enumerate(chain) if np.array_equal(p, s.world.object_point))
+        if k + 1 < len(chain) and math.dist(pose[:2], chain[k][:2]) < 1.2:
+            s.world.object_point = chain[k + 1]
+
+    s.world.on_pose = next_one_from_close_by
+    r = s.run(timeout_s=120.0)
+    check_stopped(s.base)
+    moves = [m for _, _, m in r.events if m.endswith("from the point planned for")]
+    if max_reapproaches == 1:
+        assert r.error_code is ErrorCode.VERIFICATION_FAILED and "again" in r.message, r.message
+        assert len(moves) == 1, r.events
+        return
+    assert r.error_code is ErrorCode.NONE and r.verified, r.message
+    assert len(moves) == 2, r.events
+    x, y, _ = s.base.planar()
+    lo, hi = cfg.navigation.standoff_m
+    assert lo - 0.1 <= math.hypot(OBJECT[0] - x, OBJECT[1] - y) <= hi + 0.1
 
 
 def test_verification_fails_when_the_view_is_occluded(cfg):

@@ -114,6 +114,11 @@ def test_torso_commands_respect_limits(robot, robot_cfg):
     while abs(client.torso.height() - 0.25) > 1e-9 and time.monotonic() < deadline:
         time.sleep(0.02)
     assert client.torso.height() == 0.25 and torso.targets == [0.25]
+    client.torso.reset()  # the skill's recovery from a torso link fault, over /torso/control
+    deadline = time.monotonic() + 2.0
+    while not torso.resets and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert torso.resets == 1
 
 
 def test_silent_robot_is_a_hardware_fault(robot_cfg, ros):

@@ -337,6 +337,9 @@ class RemoteTorso(Torso):
     def stop(self) -> None:
         self._c.torso_control.publish(String(data="stop"))
 
+    def reset(self) -> None:
+        self._c.torso_control.publish(String(data="reset"))
+
     def status(self) -> DeviceStatus:
         return self._c.status("torso")
 
