@@ -26,7 +26,7 @@ import time
 import uuid
 from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from hardware.canopen_base import CanopenBase
@@ -156,6 +156,7 @@ class _Rig:
     probe: _Probe | None = None
     drive_emulators: dict[str, Any] = field(default_factory=dict)
     torso_emulator: Any = None
+    emulator_host: Any = None  # sim only: sim.emulators.host.EmulatorHost
     open_errors: list[Check] = field(default_factory=list)
 
 
@@ -181,6 +182,7 @@ def _sim_rig(cfg: RobotConfig, with_torso: bool) -> Iterator[_Rig]:
         host = EmulatorHost(emulators, on_tick=lambda dt: probe_box and probe_box[0].on_tick(dt))
         host.start()
         stack.callback(host.stop)
+        rig.emulator_host = host
         rig.base = CanopenBase(cfg, can_interface="virtual", can_channel=channel)
         stack.callback(rig.base.close)
         probe_box.append(_SimProbe(rig.base, left, right))
@@ -252,6 +254,27 @@ def run_selftest(
     return checks
 
 
+def _run_sim_aware(
+    rig: _Rig, name: str, fn: Callable[[], tuple[str, dict[str, float | str]]], recover: Callable[[], None]
+) -> Check:
+    """:func:`_run`; in simulation a check that fails while the emulator host stalled (the emulated
+    devices froze with the VM or process, so they missed their own deadlines) is run once more, and
+    its detail says so. On a robot, or without a stall, the first result stands."""
+    host = rig.emulator_host
+    stalls = host.stats.stalls if host is not None else 0
+    check = _run(name, fn)
+    if check.passed or host is None or host.stats.stalls == stalls:
+        return check
+    stalled = (
+        f"{host.stats.stalls - stalls} emulator stall(s), the last {host.stats.last_stall_s * 1000:.0f} ms"
+    )
+    recover()
+    again = _run(name, fn)
+    return replace(
+        again, detail=f"{again.detail} (second try: the first failed during {stalled}: {check.detail})"
+    )
+
+
 def _run(name: str, fn: Callable[[], tuple[str, dict[str, float | str]]]) -> Check:
     """One check: ``fn`` returns (detail, figures) or raises (CheckFailed, a HardwareFault, anything)."""
     try:
@@ -283,7 +306,7 @@ def _base_checks(
             checks.append((f"base.fault.{fault}", lambda f=fault: _check_base_fault(cfg, rig, f)))
         checks.append(("base.protocol", lambda: _check_protocol(rig)))
     for name, fn in checks:
-        record(_run(name, fn))
+        record(_run_sim_aware(rig, name, fn, lambda: _recover_base(base)))
         _recover_base(base)
 
 

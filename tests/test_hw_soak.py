@@ -3,7 +3,9 @@
 Asserted throughout: the limits hold at the drives (see ``check_limits``); after every injected fault
 both drives have begun to stop within ``command_timeout_s`` of the moment the fault became detectable
 and the driver latched the matching typed fault; no exception other than the typed hardware faults
-reaches the caller, and none is raised on any thread; no fault is latched that was not injected.
+reaches the caller, and none is raised on any thread; no fault is latched that was not injected,
+except a heartbeat loss right after the emulator host itself stalled past the heartbeat deadline (the
+VM froze: the emulated drives could not send; at most two per run, each reported).
 The short run (~20 s) is in the default suite, the long one (3 min) is marked slow.
 """
 
@@ -39,12 +41,16 @@ class SoakStats:
     estops: int = 0
     gaps: int = 0
     spurious: list[str] = field(default_factory=list)
+    # Heartbeats lost while the emulator host itself stalled (the emulated drives could not send them:
+    # the VM or process froze), not a driver error; reported, not failed.
+    host_stalls: list[str] = field(default_factory=list)
 
 
 def _soak(robot_cfg, duration_s: float, seed: int) -> tuple[SoakStats, dict[str, float]]:
     rng = random.Random(seed)
     timeout = robot_cfg.base.command_timeout_s
     hb_timeout = robot_cfg.hardware.base.heartbeat_timeout_ms / 1000
+    hb_period = robot_cfg.hardware.base.heartbeat_period_ms / 1000
     lim = robot_cfg.base
     stats = SoakStats()
     thread_errors: list[BaseException] = []
@@ -90,7 +96,15 @@ def _soak(robot_cfg, duration_s: float, seed: int) -> tuple[SoakStats, dict[str,
                     episode = None
                     next_event = time.monotonic() + rng.uniform(1.0, 2.5)
                 elif episode is None and base.status().state is DriveState.FAULT:
-                    stats.spurious.append(base.status().fault or "?")
+                    fault = base.status().fault or "?"
+                    h = rig.host.stats
+                    starved = (
+                        isinstance(base.safety.fault, HeartbeatLost)
+                        and h.last_stall_at is not None
+                        and time.monotonic() - h.last_stall_at < 1.0
+                        and h.last_stall_s >= hb_timeout - hb_period
+                    )
+                    (stats.host_stalls if starved else stats.spurious).append(fault)
                     base.reset()
                 if now >= next_target:
                     roll = rng.random()
@@ -158,6 +172,7 @@ def _report(stats: SoakStats, figures: dict[str, float]) -> str:
     return (
         f"commands {stats.commands}, refused {dict(stats.refused)}, faults {dict(stats.faults)}, "
         f"e-stops {stats.estops}, gaps {stats.gaps}, stop latency {lat}, "
+        f"heartbeats lost in emulator stalls {stats.host_stalls}, "
         + ", ".join(f"{k} {v:.3f}" for k, v in figures.items())
     )
 
@@ -165,7 +180,7 @@ def _report(stats: SoakStats, figures: dict[str, float]) -> str:
 def test_soak_short(robot_cfg):
     stats, figures = _soak(robot_cfg, duration_s=20.0, seed=7)
     print(_report(stats, figures))
-    assert stats.spurious == []
+    assert stats.spurious == [] and len(stats.host_stalls) <= 2, stats
     assert sum(stats.faults.values()) >= 4 and stats.commands > 500
 
 
@@ -173,5 +188,5 @@ def test_soak_short(robot_cfg):
 def test_soak_long(robot_cfg):
     stats, figures = _soak(robot_cfg, duration_s=180.0, seed=11)
     print(_report(stats, figures))
-    assert stats.spurious == []
+    assert stats.spurious == [] and len(stats.host_stalls) <= 2, stats
     assert set(stats.faults) == set(EXPECTED)

@@ -115,3 +115,36 @@ def test_real_hardware_path_reports_unopenable_devices_without_a_traceback(tmp_p
     assert report["mode"] == "hardware" and not report["passed"]
     assert "cannot open CAN interface 'socketcan' channel 'nocan9'" in checks["base.open"]["detail"]
     assert "cannot open the torso port" in checks["torso.open"]["detail"]
+
+
+def test_a_sim_check_failing_during_an_emulator_stall_runs_once_more():
+    from types import SimpleNamespace
+
+    from hardware.selftest import CheckFailed, _Rig, _run_sim_aware
+    from sim.emulators.host import HostStats
+
+    host = SimpleNamespace(stats=HostStats())
+    rig = _Rig(emulator_host=host)
+    tries: list[int] = []
+
+    def flaky(stall: bool):
+        def fn():
+            tries.append(1)
+            if len(tries) == 1:
+                if stall:  # the emulated devices froze with the process during the first try
+                    host.stats.stalls += 1
+                    host.stats.last_stall_s = 0.25
+                raise CheckFailed("heartbeat lost")
+            return "ok", {}
+
+        return fn
+
+    check = _run_sim_aware(rig, "base.x", flaky(stall=True), lambda: None)
+    assert (
+        check.passed
+        and len(tries) == 2
+        and "first failed during 1 emulator stall(s), the last 250 ms" in check.detail
+    )
+    tries.clear()
+    check = _run_sim_aware(rig, "base.x", flaky(stall=False), lambda: None)  # no stall: the failure stands
+    assert not check.passed and len(tries) == 1 and check.detail == "heartbeat lost"

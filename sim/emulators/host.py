@@ -25,6 +25,8 @@ class HostStats:
     late_ticks: int = 0  # ticks that started more than one period after the previous one
     stalls: int = 0  # intervals over stall_s: the whole process was held up (CPU, interpreter lock)
     max_dt: float = 0.0  # s, the longest interval between ticks
+    last_stall_at: float | None = None  # time.monotonic() at the end of the latest stall
+    last_stall_s: float = 0.0  # s, that stall's interval
 
 
 class EmulatorHost:
@@ -105,6 +107,7 @@ class EmulatorHost:
                     self.stats.late_ticks += 1
                 if dt > self.stall_s:
                     self.stats.stalls += 1
+                    self.stats.last_stall_at, self.stats.last_stall_s = now, dt
                 self.stats.max_dt = max(self.stats.max_dt, dt)
                 dt = min(dt, self.max_dt)
                 for emulator in self.emulators:
