@@ -705,7 +705,7 @@ class _Run:
         ]
         # Only frontiers whose free cell the robot can reach: one walled off by the map as it stands
         # would cost a failed plan each (and a map that fragments used up every try that way).
-        targets = replace(inflated, data=np.where(reachable, FREE, OCCUPIED).astype(inflated.data.dtype))
+        targets = _only(inflated, reachable)
         best = None
         for f in fresh:
             c = np.asarray(f.centroid_xy, float)
@@ -799,12 +799,8 @@ class _Run:
         the reachable free cell nearest to the object and scan there once, so the map joins up;
         nothing when the robot is already within 0.5 m of that cell (a closed pocket stays closed)."""
         _, inflated = self.world.occupancy(fresh=True)
-        cells = np.argwhere(self._reachable(inflated))
-        if len(cells) == 0:
-            return
-        xy = inflated.cell_to_world(cells)
-        goal = xy[np.argmin(np.linalg.norm(xy - point[:2], axis=1))]
-        if np.linalg.norm(goal - np.asarray(self.pose()[:2])) < 0.5:
+        goal = nearest_free(_only(inflated, self._reachable(inflated)), point[:2], max_m=np.inf)
+        if goal is None or np.linalg.norm(goal - np.asarray(self.pose()[:2])) < 0.5:
             return
         yaw = math.atan2(point[1] - goal[1], point[0] - goal[0])
         self.enter("plan", f"getting closer first, to ({goal[0]:.2f}, {goal[1]:.2f})")
@@ -1156,6 +1152,11 @@ def path_length(path: np.ndarray) -> float:
 
 
 # -- geometry helpers (pure functions, unit-tested) ----------------------------------------------
+
+
+def _only(grid: OccupancyGrid, mask: np.ndarray) -> OccupancyGrid:
+    """``grid`` with only the cells of ``mask`` (H, W) bool free (targets the robot can reach)."""
+    return replace(grid, data=np.where(mask, FREE, OCCUPIED).astype(grid.data.dtype))
 
 
 def nearest_free(grid: OccupancyGrid, xy: np.ndarray, *, max_m: float) -> np.ndarray | None:
