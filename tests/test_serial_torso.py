@@ -7,6 +7,7 @@ time, so speeds and latencies below are real-time figures.
 from __future__ import annotations
 
 import math
+import os
 import random
 import re
 import threading
@@ -359,7 +360,11 @@ def test_garbage_on_the_line_is_survived(robot_cfg, emu, homed):
 
     def noise() -> None:
         nonlocal to_host
-        with serial.Serial(emu.port) as second_writer:  # a second handle: host-to-controller noise
+        # A second handle for host-to-controller noise: a plain write-only fd, because pyserial's
+        # open flushes the tty's input queue, which the driver shares; a flush between the driver's
+        # select and read made its read come back empty ("readiness to read but returned no data").
+        second_writer = os.open(emu.port, os.O_WRONLY | os.O_NOCTTY)
+        try:
             for _ in range(400):
                 junk = bytes(
                     SOF if rng.random() < 0.3 else rng.randrange(256) for _ in range(rng.randint(1, 12))
@@ -368,8 +373,10 @@ def test_garbage_on_the_line_is_survived(robot_cfg, emu, homed):
                     emu.send_raw(junk)
                     to_host += len(junk)
                 else:
-                    second_writer.write(junk)
+                    os.write(second_writer, junk)
                 time.sleep(0.001)
+        finally:
+            os.close(second_writer)
 
     s0 = homed.link_stats
     thread = threading.Thread(target=noise, daemon=True)
