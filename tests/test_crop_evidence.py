@@ -13,6 +13,7 @@ from mapping.language.crop_evidence import (
     EvidenceConfig,
     crop_points,
     index_keyframes,
+    join_extents,
     with_crop_evidence,
 )
 from mapping.language.pyramid import PyramidEmbeddings, pyramid_levels
@@ -117,6 +118,43 @@ def test_an_unrelated_query_has_no_candidate_and_poses_apply_at_query_time():
     assert ev.candidates("mug", {}) == []  # keyframes without a pose are skipped
 
 
+def test_a_board_wider_than_a_cluster_is_localized_at_its_middle():
+    # A 1.2 m board at 2 m: its crops all match, and 0.3 m clusters chain along it. The best one alone
+    # lay at an end of the 1.8 m whiteboard in a dining mission (the robot faced the end, 26 deg off).
+    ev = CropEvidence(FakeEncoder(), ["object", "things"])
+    depth = np.full((H, W), DEPTH, np.float32)
+    board = [np.array([x, 0.0, DEPTH]) for x in np.linspace(-0.6, 0.6, 13)]
+    poses = {}
+    for i in range(3):
+        ev.add(i, _pyramid([_pixel(p, 0.0) for p in board]), depth, K)
+        poses[i] = _pose(0.0)
+    best = ev.candidates("mug", poses)[0]
+    assert abs(best.point[0]) < 0.15, best.point
+    alone = CropEvidence(FakeEncoder(), ["object", "things"], EvidenceConfig(extent_link_m=0.0))
+    for i in range(3):
+        alone.add(i, _pyramid([_pixel(p, 0.0) for p in board]), depth, K)
+    assert len(alone.candidates("mug", poses)) > 1  # the chain the join makes one object of
+
+
+def test_join_extents_joins_a_chain_of_equal_scores_only():
+    def cand(x: float, y: float, score: float, views: int = 3) -> Candidate:
+        return Candidate(np.array([x, y, 1.0]), score, 0.3, 0, "crops", views)
+
+    chain = [cand(0.0, 0.0, 0.90), cand(0.4, 0.0, 0.88, 5), cand(0.8, 0.0, 0.89), cand(1.2, 0.0, 0.90)]
+    weaker_beside = cand(0.4, 0.3, 0.6)  # another object next to it, matching the query less
+    mug_far = cand(3.0, 0.0, 0.91)  # a second match beyond the link distance
+    out = join_extents([*chain, weaker_beside, mug_far], ratio=0.95, link_m=0.6)
+    assert [round(c.score, 2) for c in out] == [0.91, 0.90, 0.60]
+    assert np.allclose(out[0].point, mug_far.point) and out[0].views == 3
+    board = out[1]
+    assert board.point[0] == pytest.approx(np.average([0.0, 0.4, 0.8, 1.2], weights=[0.9, 0.88, 0.89, 0.9]))
+    assert board.views == 5 and board.scale == 0.3
+    assert np.allclose(out[2].point, weaker_beside.point)
+    # Without the middle links the ends stay apart.
+    assert len(join_extents([chain[0], chain[3]], ratio=0.95, link_m=0.6)) == 2
+    assert join_extents([], ratio=0.95, link_m=0.6) == []
+
+
 def test_crops_without_depth_are_dropped():
     ev = CropEvidence(FakeEncoder(), ["object"])
     ev.add(0, _pyramid([_pixel(MUG_AT, 0.0)]), np.zeros((H, W), np.float32), K)
@@ -188,3 +226,5 @@ def test_config_is_validated():
         EvidenceConfig(depth_window=1.5)
     with pytest.raises(ValueError):
         EvidenceConfig(radius_m=0.0)
+    with pytest.raises(ValueError, match="extent_ratio"):
+        EvidenceConfig(extent_ratio=0.0)

@@ -15,7 +15,11 @@ themselves are ready within a second of each keyframe, so a query also reads the
   (``radius_m``); a cluster's score is the mean of its ``min_views`` best keyframes' best crop
   relevancies (keyframes missing count 0), so one view alone, however confident, scores at most
   1 / ``min_views`` of a consistent multi-view detection, and its point is the relevancy-weighted
-  mean of its crops' points.
+  mean of its crops' points;
+- an object larger than a cluster (a 1.8 m whiteboard) is a chain of clusters of nearly one score:
+  clusters scoring within ``extent_ratio`` of a better one and within ``extent_link_m`` of it join
+  it, and the joined candidate's point is the score-weighted mean of theirs, the object's middle
+  (the best cluster alone lay 0.7 m from the board's centre, so the robot faced an end of it).
 
 :func:`with_crop_evidence` merges these candidates into the field's :class:`QueryResult`.
 """
@@ -41,7 +45,9 @@ class EvidenceConfig:
     """radius_m: crops within this of a cluster's seed support it; min_views: keyframes a detection
     needs for its full score; min_relevancy: crops under this are not evidence; depth_window: side of
     the window (a fraction of the crop's side, at least 3 px) whose nearest valid depth places a crop's
-    centre; max_candidates per query."""
+    centre; max_candidates per query; extent_ratio / extent_link_m: a cluster scoring at least
+    ``extent_ratio`` times a better one, within ``extent_link_m`` of it or of a cluster joined to it,
+    is part of the same object (see the module docstring)."""
 
     radius_m: float = 0.3
     min_views: int = 3
@@ -49,10 +55,14 @@ class EvidenceConfig:
     depth_window: float = 0.25
     max_candidates: int = 5
     max_crops: int = 4096  # best crops clustered per query
+    extent_ratio: float = 0.95
+    extent_link_m: float = 0.6
 
     def __post_init__(self) -> None:
         if self.radius_m <= 0 or self.min_views < 1 or self.max_candidates < 1 or self.max_crops < 1:
             raise ValueError(f"invalid EvidenceConfig {self}")
+        if not 0 < self.extent_ratio <= 1 or self.extent_link_m < 0:
+            raise ValueError(f"EvidenceConfig.extent_ratio must be in (0, 1], extent_link_m >= 0: {self}")
         if not 0 <= self.depth_window <= 1:
             raise ValueError(f"EvidenceConfig.depth_window must be in [0, 1], got {self.depth_window}")
 
@@ -178,8 +188,38 @@ class CropEvidence:
             out.append(Candidate(point, score, side, 0, source="crops", views=agree))
             if len(out) >= 3 * c.max_candidates:
                 break
-        out.sort(key=lambda cd: cd.score, reverse=True)
-        return out[: c.max_candidates]
+        return join_extents(out, c.extent_ratio, c.extent_link_m)[: c.max_candidates]
+
+
+def join_extents(cands: list[Candidate], ratio: float, link_m: float) -> list[Candidate]:
+    """Candidates best first, each joined with the worse ones that continue the same object: those
+    scoring at least ``ratio`` times it and within ``link_m`` of it or of one joined to it. A joined
+    candidate keeps the best one's score and scale, its point is the score-weighted mean of the
+    joined points (an extended object's middle) and its views the most any of them had."""
+    rest = sorted(cands, key=lambda cd: cd.score, reverse=True)
+    out: list[Candidate] = []
+    while rest:
+        best, rest = rest[0], rest[1:]
+        group = [best]
+        grew = True
+        while grew:
+            pts = np.array([g.point for g in group])
+            near = [
+                cd
+                for cd in rest
+                if best.score > 0
+                and cd.score >= ratio * best.score
+                and np.linalg.norm(pts - cd.point, axis=1).min() <= link_m
+            ]
+            grew = bool(near)
+            group += near
+            rest = [cd for cd in rest if all(cd is not n for n in near)]
+        if len(group) > 1:
+            w = np.array([g.score for g in group])
+            point = (np.array([g.point for g in group]) * w[:, None]).sum(axis=0) / w.sum()
+            best = replace(best, point=point, views=max(g.views for g in group))
+        out.append(best)
+    return out
 
 
 def index_keyframes(evidence: CropEvidence, pyramids, keyframes: Mapping) -> dict[int, np.ndarray]:
