@@ -7,7 +7,8 @@ Safety lives here, below every caller:
 - Request/reply: one request in flight at a time (a lock); each attempt waits ``timeout_s`` for a valid
   reply with the request's sequence number, and is repeated up to ``retries`` times with the *same*
   sequence number (the controller answers a repeated request without executing it twice). Garbage,
-  corrupt and late frames on the line are skipped by the resynchronising parser.
+  corrupt and late frames on the line are skipped by the resynchronising parser. A reply already in
+  the port's buffer when the wait ends counts: a starved host thread that reads it late saw no fault.
 - Supervision: a monitor thread polls STATUS every ``poll_period_s`` (which also keeps the
   controller's host watchdog fed). While a HOME or MOVE_TO is in progress, less than
   ``stall_min_progress_m`` of travel over ``stall_timeout_s`` is a stall.
@@ -401,6 +402,12 @@ class SerialTorso(Torso):
             )
             if st is not None:
                 return st
+        # Past the deadline, a reply already waiting in the port's buffer is still taken: the thread
+        # may have got the CPU late (a starved host process), which says nothing about the controller.
+        self._serial.timeout = 0
+        st = self._match(self._parser.feed(self._serial.read(self._serial.in_waiting)), seq, reply_cmd)
+        if st is not None:
+            return st
         # Timed out with the line idle: a garbage start byte may be holding the reply back.
         return self._match(self._parser.flush(), seq, reply_cmd)
 

@@ -393,6 +393,33 @@ def test_garbage_on_the_line_is_survived(robot_cfg, emu, homed):
     assert s1.discarded_bytes - s0.discarded_bytes >= (to_host - emu.bytes_dropped) * 0.9 > 0
 
 
+def test_a_reply_waiting_when_a_starved_thread_wakes_is_not_a_timeout(robot_cfg, emu, homed, monkeypatch):
+    """The driver's thread loses the CPU right after each write for longer than the reply timeout
+    (the mission process on a loaded 2-core machine): the controller answered in time, the reply
+    waits in the port's buffer, and the driver must take it instead of declaring the link dead."""
+    import hardware.serial_torso as st
+
+    timeout_s = robot_cfg.hardware.torso.timeout_s
+    skew = [0.0]
+    real_monotonic = time.monotonic
+    monkeypatch.setattr(st.time, "monotonic", lambda: real_monotonic() + skew[0])
+    port = homed._serial
+    real_write = port.write
+
+    def starved_write(frame: bytes) -> int:
+        n = real_write(frame)
+        time.sleep(0.03)  # the reply arrives meanwhile
+        skew[0] += 1.5 * timeout_s  # and the thread runs again past its deadline
+        return n
+
+    s0 = homed.link_stats
+    monkeypatch.setattr(port, "write", starved_write)
+    assert homed.status().state is not DriveState.FAULT and homed.height() == 0.0
+    monkeypatch.setattr(port, "write", real_write)
+    s1 = homed.link_stats
+    assert s1.timeouts == s0.timeouts and s1.failures == s0.failures == 0 and homed.fault is None
+
+
 def test_port_vanishing_surfaces_as_a_link_fault(robot_cfg, emu, homed):
     emu.close()
     with pytest.raises(SerialProtocolError, match="serial link to the torso controller on .* failed|latched"):
