@@ -159,6 +159,11 @@ class FindObjectSettings:
     min_view_gain_m2: a viewpoint must bring at least this much unseen surface (grid area) into range.
     lookout_score: a map candidate scoring at least this (but under the found threshold) is worth a
     closer look: the next stop is a free cell ``lookout_m`` from it, before any other stop.
+    relook_score / relook_apart_m: a candidate that still scores at least ``relook_score`` after its
+    closer look gets one more, from a free cell ``lookout_m`` from it and at least ``relook_apart_m``
+    from every place scanned from (another side): its score is the mean over every view that looks at
+    it, far ones included, so one stop's close views may not lift it over the threshold (a white mug
+    among other mugs: 0.50 after one look from 1.3 m, its 12 close views 0.69 on average).
     give_up_steps: when exploring is allowed, stop waiting for the field after a scan once it has
     taken this many steps: a closer look at a candidate (the crop evidence finds one within seconds)
     or another stop pays more than waiting for the field to learn a far, small object (the crop
@@ -199,6 +204,8 @@ class FindObjectSettings:
     min_view_gain_m2: float = 0.5
     lookout_score: float = 0.25
     lookout_m: float = 1.0
+    relook_score: float = 0.45
+    relook_apart_m: float = 1.0
     give_up_steps: int = 60
     max_replans: int = 4
     approach_attempts: int = 3
@@ -342,6 +349,7 @@ class _Run:
         self.result_point: np.ndarray | None = None
         self.result_goal: Pose2D | None = None
         self.visited: list[np.ndarray] = []  # frontier centroids and viewpoints tried
+        self.looked_at: list[np.ndarray] = []  # (x, y) of the candidates given a closer look
         self.scanned_from: list[np.ndarray] = []  # (x, y) of every scan
         self.candidates: list = []  # the last query's candidates (point (3,), score), best first
         self.rejected: list[np.ndarray] = []  # found points (3,) that close views did not confirm
@@ -546,6 +554,8 @@ class _Run:
                 where = f"({goal_xy[0]:.2f}, {goal_xy[1]:.2f})"
                 self.enter("scan", f"exploring {what} {self.stops + 1} at {where}")
                 self.visited.append(goal_xy if kind == "viewpoint" else look_xy)
+                if kind == "candidate":
+                    self.looked_at.append(np.asarray(look_xy, float))
                 yaw = math.atan2(look_xy[1] - goal_xy[1], look_xy[0] - goal_xy[0])
                 if not self._drive((float(goal_xy[0]), float(goal_xy[1]), yaw), optional=True, phase="scan"):
                     self.enter("scan", f"skipped {what} at {where}: {self.drive_failure}")
@@ -656,12 +666,28 @@ class _Run:
     def _next_lookout(self, inflated: OccupancyGrid) -> tuple[np.ndarray, np.ndarray, float] | None:
         """(free cell (2,) ``lookout_m`` from it, candidate xy (2,), score) of the best candidate of the
         last query scoring at least ``lookout_score`` that no scan or tried stop has been within
-        ``lookout_m`` + 0.5 m of; None if none. inflated: the world model's inflated occupancy grid."""
+        ``lookout_m`` + 0.5 m of, or of one scoring at least ``relook_score`` that has had one closer
+        look (then the cell lies ``relook_apart_m`` from every scan position); None if none.
+        inflated: the world model's inflated occupancy grid."""
         for c in self.candidates:
             if c.score < self.s.lookout_score:
                 break
             xy = np.asarray(c.point, float)[:2]
-            if float(self._gap(xy, include_robot=False)) <= self.s.lookout_m + 0.5:
+            looks = sum(float(np.linalg.norm(xy - p)) <= 0.5 for p in self.looked_at)
+            if looks == 1 and c.score >= self.s.relook_score:
+                goal = nearest_free_ring(
+                    inflated,
+                    xy,
+                    self.pose()[:2],
+                    self.s.lookout_m,
+                    avoid=self.scanned_from,
+                    apart_m=self.s.relook_apart_m,
+                )
+                if goal is None:
+                    self.looked_at.append(xy)  # no other side to look from: counts as the second look
+                    continue
+                return goal, xy, float(c.score)
+            if looks or float(self._gap(xy, include_robot=False)) <= self.s.lookout_m + 0.5:
                 continue
             goal = nearest_free_ring(inflated, xy, self.pose()[:2], self.s.lookout_m)
             if goal is None:
@@ -1171,15 +1197,27 @@ def nearest_free(grid: OccupancyGrid, xy: np.ndarray, *, max_m: float) -> np.nda
 
 
 def nearest_free_ring(
-    grid: OccupancyGrid, xy: np.ndarray, from_xy: np.ndarray, radius_m: float, width_m: float = 0.3
+    grid: OccupancyGrid,
+    xy: np.ndarray,
+    from_xy: np.ndarray,
+    radius_m: float,
+    width_m: float = 0.3,
+    *,
+    avoid: Sequence[np.ndarray] = (),
+    apart_m: float = 0.0,
 ) -> np.ndarray | None:
-    """Centre (2,) of the free cell ``radius_m`` (+- ``width_m``) from ``xy`` nearest to ``from_xy``,
-    or None when that ring has no free cell."""
+    """Centre (2,) of the free cell ``radius_m`` (+- ``width_m``) from ``xy`` nearest to ``from_xy``
+    and at least ``apart_m`` from every point (2,) of ``avoid``, or None when there is none."""
     free = np.argwhere(grid.data == FREE)
     if len(free) == 0:
         return None
     centres = grid.cell_to_world(free)
     ring = np.abs(np.linalg.norm(centres - np.asarray(xy, float), axis=1) - radius_m) <= width_m
+    if len(avoid):
+        gap = np.linalg.norm(centres[:, None] - np.asarray(avoid, float).reshape(1, -1, 2), axis=2).min(
+            axis=1
+        )
+        ring &= gap >= apart_m
     if not ring.any():
         return None
     centres = centres[ring]

@@ -200,6 +200,39 @@ def test_a_promising_candidate_gets_a_closer_look_first_a_weak_one_does_not(cfg,
     assert math.dist(xy, OBJECT[:2]) == pytest.approx(ONE_TURN.lookout_m, abs=0.35)
 
 
+@pytest.mark.parametrize(("candidate_score", "second_look"), [(0.5, True), (0.35, False)])
+def test_a_candidate_near_the_threshold_gets_a_second_look_from_another_side(cfg, candidate_score, second_look):
+    # Recognised only once it has been seen from close by from two places 0.9 m apart (a mug among
+    # other mugs: one stop's close views did not lift its mean over every view above the threshold).
+    scans: list[tuple[float, float]] = []
+
+    def two_sides(w) -> bool:
+        near = [p for p in scans if math.dist(p, OBJECT[:2]) < 1.6]
+        return any(math.dist(p, q) >= 0.9 for p in near for q in near)
+
+    s = Setup(
+        cfg,
+        start=(-2.5, -2.5, 0.0),
+        visible=two_sides,
+        settings=replace(ONE_TURN, max_frontiers=3),
+        score_missing=candidate_score,
+        missing_candidate=True,
+    )
+    s.hooks.append(lambda p: scans.append(s.base.planar()[:2]) if p.message == "scanning" else None)
+    r = s.run(timeout_s=120.0)
+    looks = [e.message for e in s.events if "closer look" in e.message and e.message.startswith("exploring")]
+    assert (candidate_score >= ONE_TURN.relook_score) is second_look  # relook_score 0.45
+    if not second_look:
+        assert len(looks) == 1, looks  # one closer look, then the search goes elsewhere
+        return
+    assert r.error_code is ErrorCode.NONE, r.message
+    assert len(looks) == 2, looks
+    spots = [[float(v) for v in re.findall(r"-?\d+\.\d+", m)[-2:]] for m in looks]
+    assert math.dist(*spots) >= ONE_TURN.relook_apart_m - 0.05
+    for xy in spots:
+        assert math.dist(xy, OBJECT[:2]) == pytest.approx(ONE_TURN.lookout_m, abs=0.35)
+
+
 def test_an_exploration_stop_queries_once_the_scans_crops_are_embedded(cfg):
     # At the stop (a closer look at a candidate) the object is recognised only once the crop pyramids
     # of the stop's scan are embedded, a few seconds after the scan turn began.
