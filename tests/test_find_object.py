@@ -201,7 +201,9 @@ def test_a_promising_candidate_gets_a_closer_look_first_a_weak_one_does_not(cfg,
 
 
 @pytest.mark.parametrize(("candidate_score", "second_look"), [(0.5, True), (0.35, False)])
-def test_a_candidate_near_the_threshold_gets_a_second_look_from_another_side(cfg, candidate_score, second_look):
+def test_a_candidate_near_the_threshold_gets_a_second_look_from_another_side(
+    cfg, candidate_score, second_look
+):
     # Recognised only once it has been seen from close by from two places 0.9 m apart (a mug among
     # other mugs: one stop's close views did not lift its mean over every view above the threshold).
     scans: list[tuple[float, float]] = []
