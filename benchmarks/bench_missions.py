@@ -6,7 +6,11 @@ pose drawn uniformly over the free floor (at least ``--clearance`` m from the ob
 counts as a success when the skill succeeds, the final pose is within the standoff band +- 0.25 m
 of the object's box (floor plane) and faces it within 20 degrees; all three are measured by the
 evaluation code (``legs mission --json``: distance_to_object_m, facing_error_deg), never by the
-skill. Slow: minutes per mission on a 2-core CPU, so it is a script, not part of ``make test``:
+skill. Each run also records ``closest_free_m`` (ground truth: the nearest collision-free base
+position to the object's box), and the totals count the missions whose band no base position
+reaches (``band_unreachable``: the dining napkin holder, mid-table between chairs, is 1.05 m away
+at best); those still count as failures. Slow: minutes per mission on a 2-core CPU, so it is a
+script, not part of ``make test``:
 
     .venv/bin/python benchmarks/bench_missions.py --scene kitchen --n 10 --out /tmp/missions
 
@@ -26,6 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from hardware.config import load_robot_config
+from sim.ground_truth import object_boxes_3d
+from sim.provider import floor_distance_to_box
 from sim.scene import REQUIRED_OBJECTS, load_scene, scene_names
 from sim.world import PoseInCollision, SimWorld
 
@@ -48,6 +54,30 @@ def random_start(scene_name: str, obj_xy: np.ndarray, clearance_m: float, rng: n
                 continue
             return float(x), float(y), float(yaw)
     raise RuntimeError(f"no free start pose in {scene_name}")
+
+
+def closest_free_m(scene_name: str, name: str, step_m: float = 0.05, reach_m: float = 1.6) -> float | None:
+    """Ground truth, for the report only: the floor-plane distance from the object's box to the nearest
+    collision-free base position (a ``step_m`` grid within ``reach_m`` of the box); None if none. An
+    object in the middle of a table with chairs along it cannot be approached within the band."""
+    scene = load_scene(scene_name)
+    lo, hi = object_boxes_3d(scene)[name]
+    xs = np.arange(lo[0] - reach_m, hi[0] + reach_m + 1e-9, step_m)
+    ys = np.arange(lo[1] - reach_m, hi[1] + reach_m + 1e-9, step_m)
+    cells = sorted(
+        ((floor_distance_to_box(np.array([x, y]), lo, hi), x, y) for x in xs for y in ys),
+        key=lambda t: t[0],
+    )
+    with SimWorld(scene, load_robot_config()) as world:
+        for d, x, y in cells:
+            if d > reach_m:
+                break
+            try:
+                world.set_base_pose(float(x), float(y), 0.0)
+            except PoseInCollision:
+                continue
+            return round(float(d), 3)
+    return None
 
 
 def judge(result: dict, standoff: tuple[float, float]) -> bool:
@@ -80,6 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     for scene_name in args.scene or scene_names():
         scene = load_scene(scene_name)
         objects = {o.name: np.asarray(o.pos[:2], float) for o in scene.objects}
+        reach: dict[str, float | None] = {}
         for i in range(args.n):
             name = str(rng.choice(REQUIRED_OBJECTS[scene_name]))
             start = random_start(scene_name, objects[name], args.clearance, rng)
@@ -101,18 +132,23 @@ def main(argv: list[str] | None = None) -> int:
                 }
             ok = judge(result, standoff)
             keys = ("error_code", "distance_to_object_m", "facing_error_deg", "elapsed_s")
+            wall_s = round(time.monotonic() - t0, 1)
+            if name not in reach:
+                reach[name] = closest_free_m(scene_name, name)
             runs.append(
                 {"scene": scene_name, "object": name, "start": start, "ok": ok}
                 | {k: result.get(k) for k in keys}
-                | {"wall_s": round(time.monotonic() - t0, 1)}
+                | {"wall_s": wall_s, "closest_free_m": reach[name]}
             )
             print(json.dumps(runs[-1]), flush=True)
             args.out.mkdir(parents=True, exist_ok=True)
             totals.clear()
             for r in runs:
-                t = totals.setdefault(r["scene"], {"successes": 0, "n": 0})
+                t = totals.setdefault(r["scene"], {"successes": 0, "n": 0, "band_unreachable": 0})
                 t["successes"] += r["ok"]
                 t["n"] += 1
+                free = r["closest_free_m"]
+                t["band_unreachable"] += free is None or free > standoff[1] + BAND_MARGIN_M
             (args.out / "summary.json").write_text(
                 json.dumps({"totals": totals, "runs": runs}, indent=1) + "\n"
             )
