@@ -208,7 +208,7 @@ class FindObjectSettings:
     relook_apart_m: float = 1.0
     give_up_steps: int = 60
     max_replans: int = 4
-    approach_attempts: int = 3
+    approach_attempts: int = 5
     plan_time_limit_s: float = 1.0
     torso_tolerance_m: float = 0.01
     torso_timeout_s: float = 15.0
@@ -794,6 +794,14 @@ class _Run:
             raw, inflated = self.world.occupancy(fresh=True)
             x, y, _ = self.pose()
             goal = standoff_goal(inflated, raw, point, np.array([x, y]), self.nav_cfg)
+            if goal is None and attempt < self.s.approach_attempts - 1 and self._get_closer(point):
+                # Seen from afar, the floor round a desk was speckled with obstacles and unknown
+                # cells (a monitor's mission ended GOAL_OCCUPIED 62 s in, 540 s left): look closer.
+                newer = self._localize(final=False)
+                if newer is not None:
+                    point = newer
+                    self.result_point = point
+                continue
             if goal is None:
                 lo, far = (
                     self.nav_cfg.standoff_m[0],
@@ -819,19 +827,22 @@ class _Run:
                 point = newer
                 self.result_point = point
 
-    def _get_closer(self, point: np.ndarray) -> None:
-        """No path to any standoff of ``point`` (3,): the map between here and there is not yet known
-        (a first aid kit mapped from 7 m across a kitchen lay in a free region of its own). Drive to
-        the reachable free cell nearest to the object and scan there once, so the map joins up;
-        nothing when the robot is already within 0.5 m of that cell (a closed pocket stays closed)."""
+    def _get_closer(self, point: np.ndarray) -> bool:
+        """No standoff of ``point`` (3,) is free, or no path leads to one: the map between here and
+        there is not yet known well (a first aid kit mapped from 7 m across a kitchen lay in a free
+        region of its own). Drive to the reachable free cell nearest to the object and scan there
+        once, so the map joins up; True when it did. Nothing when the robot is already within 0.5 m
+        of that cell (a closed pocket stays closed) or cannot get there."""
         _, inflated = self.world.occupancy(fresh=True)
         goal = nearest_free(_only(inflated, self._reachable(inflated)), point[:2], max_m=np.inf)
         if goal is None or np.linalg.norm(goal - np.asarray(self.pose()[:2])) < 0.5:
-            return
+            return False
         yaw = math.atan2(point[1] - goal[1], point[0] - goal[0])
         self.enter("plan", f"getting closer first, to ({goal[0]:.2f}, {goal[1]:.2f})")
-        if self._drive((float(goal[0]), float(goal[1]), yaw), optional=True):
-            self._scan((None,))
+        if not self._drive((float(goal[0]), float(goal[1]), yaw), optional=True):
+            return False
+        self._scan((None,))
+        return True
 
     def _drive(self, goal: Pose2D, *, optional: bool = False, phase: str | None = None) -> bool:
         """Drive to ``goal``. An ``optional`` goal (an exploration stop, a back-off pose) that cannot be

@@ -349,6 +349,23 @@ def test_a_standoff_in_a_free_region_of_its_own_is_reached_by_getting_closer_fir
     check_stopped(s.base)
 
 
+def test_no_free_standoff_seen_from_afar_is_looked_at_from_closer_first(cfg):
+    # From the start only the near half of the room is mapped: the object is found, but no standoff
+    # cell round it is known free (GOAL_OCCUPIED 62 s into a desk monitor's mission, 540 s left).
+    s = Setup(cfg, start=(-2.0, -1.5, 0.0), settings=ONE_TURN)
+    s.room.set_known((-3.5, -3.5, 0.5, 3.5))
+
+    def reveal(pose):
+        if pose[0] > -0.2:
+            s.room.set_known(None)
+
+    s.world.on_pose = reveal
+    r = s.run(timeout_s=120.0)
+    assert r.error_code is ErrorCode.NONE and r.verified, r.message
+    assert any(m.startswith("getting closer first") for _, _, m in r.events), r.events
+    check_stopped(s.base)
+
+
 def test_timeout_stops_the_base(cfg):
     s = Setup(cfg, visible=lambda w: False, settings=FindObjectSettings(scan_omega=0.5, grid_wait_s=2.0))
     t0 = time.monotonic()
