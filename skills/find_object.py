@@ -1224,14 +1224,12 @@ def nearest_free_ring(
         return None
     centres = grid.cell_to_world(free)
     ring = np.abs(np.linalg.norm(centres - np.asarray(xy, float), axis=1) - radius_m) <= width_m
-    if len(avoid):
-        gap = np.linalg.norm(centres[:, None] - np.asarray(avoid, float).reshape(1, -1, 2), axis=2).min(
-            axis=1
-        )
-        ring &= gap >= apart_m
-    if not ring.any():
-        return None
     centres = centres[ring]
+    if len(avoid) and len(centres):
+        away = np.asarray(avoid, float).reshape(1, -1, 2)
+        centres = centres[np.linalg.norm(centres[:, None] - away, axis=2).min(axis=1) >= apart_m]
+    if len(centres) == 0:
+        return None
     return centres[int(np.argmin(np.linalg.norm(centres - np.asarray(from_xy, float), axis=1)))]
 
 

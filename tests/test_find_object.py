@@ -24,6 +24,7 @@ from skills.find_object import (
     Progress,
     best_torso_height,
     heatmap_peak_point,
+    nearest_free_ring,
     open_blind_zone,
     path_blocked,
     point_in_view,
@@ -947,3 +948,15 @@ def test_the_blind_ring_around_the_robot_is_plannable_but_obstacles_stay_blocked
     assert (walled.data == UNKNOWN).any()  # the input is not modified
     far = open_blind_zone(walled, np.array([1.5, 1.5]), 0.5)
     assert int(far.values_at(np.array([0.0, 0.6]))) == UNKNOWN
+
+
+def test_nearest_free_ring_keeps_apart_from_the_places_to_avoid():
+    from nav.occupancy import FREE
+
+    grid = OccupancyGrid(np.full((80, 80), FREE, np.int8), 0.05, (-2.0, -2.0))
+    target, robot = np.zeros(2), np.array([-1.8, 0.0])
+    near = nearest_free_ring(grid, target, robot, 1.0)
+    assert near[0] < -1.2 and abs(near[1]) < 0.1  # the ring's cell nearest the robot: its outer edge
+    other = nearest_free_ring(grid, target, robot, 1.0, avoid=[near], apart_m=1.0)
+    assert abs(np.linalg.norm(other) - 1.0) <= 0.3 + 1e-9 and np.linalg.norm(other - near) >= 1.0
+    assert nearest_free_ring(grid, target, robot, 1.0, avoid=[target], apart_m=2.0) is None
