@@ -332,32 +332,26 @@ def test_no_valid_path_into_a_closed_pocket(cfg):
     assert r.goal_pose is not None  # a standoff pose exists inside the pocket; no path leads there
 
 
-def test_a_standoff_in_a_free_region_of_its_own_is_reached_by_getting_closer_first(cfg):
-    # From the start the object's table and the floor round it are mapped, the floor between is not:
-    # no path leads to any standoff until the robot drives to the edge of what it knows and scans.
+@pytest.mark.parametrize(
+    ("known_x", "table_known", "reveal_x"),
+    [
+        # The object's table and the floor round it are mapped, the floor between is not: no path
+        # leads to any standoff until the robot drives to the edge of what it knows and scans.
+        (0.0, True, -0.5),
+        # Only the near half of the room is mapped: the object is found, but no standoff cell round it
+        # is known free (GOAL_OCCUPIED 62 s into a desk monitor's mission, 540 s left).
+        (0.5, False, -0.2),
+    ],
+    ids=["no-path-to-a-standoff", "no-free-standoff"],
+)
+def test_a_standoff_mapped_from_afar_is_reached_by_getting_closer_first(cfg, known_x, table_known, reveal_x):
     s = Setup(cfg, start=(-2.0, -1.5, 0.0), settings=ONE_TURN)
-    s.room.set_known((-3.5, -3.5, 0.0, 3.5))
-    s.room.reveal((1.0, 0.2, 3.5, 1.8))
+    s.room.set_known((-3.5, -3.5, known_x, 3.5))
+    if table_known:
+        s.room.reveal((1.0, 0.2, 3.5, 1.8))
 
     def reveal(pose):
-        if pose[0] > -0.5:
-            s.room.set_known(None)
-
-    s.world.on_pose = reveal
-    r = s.run(timeout_s=120.0)
-    assert r.error_code is ErrorCode.NONE and r.verified, r.message
-    assert any(m.startswith("getting closer first") for _, _, m in r.events), r.events
-    check_stopped(s.base)
-
-
-def test_no_free_standoff_seen_from_afar_is_looked_at_from_closer_first(cfg):
-    # From the start only the near half of the room is mapped: the object is found, but no standoff
-    # cell round it is known free (GOAL_OCCUPIED 62 s into a desk monitor's mission, 540 s left).
-    s = Setup(cfg, start=(-2.0, -1.5, 0.0), settings=ONE_TURN)
-    s.room.set_known((-3.5, -3.5, 0.5, 3.5))
-
-    def reveal(pose):
-        if pose[0] > -0.2:
+        if pose[0] > reveal_x:
             s.room.set_known(None)
 
     s.world.on_pose = reveal
