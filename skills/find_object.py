@@ -794,34 +794,31 @@ class _Run:
             raw, inflated = self.world.occupancy(fresh=True)
             x, y, _ = self.pose()
             goal = standoff_goal(inflated, raw, point, np.array([x, y]), self.nav_cfg)
-            if goal is None and attempt < self.s.approach_attempts - 1 and self._get_closer(point):
+            last = attempt == self.s.approach_attempts - 1
+            if goal is None:
                 # Seen from afar, the floor round a desk was speckled with obstacles and unknown
                 # cells (a monitor's mission ended GOAL_OCCUPIED 62 s in, 540 s left): look closer.
-                newer = self._localize(final=False)
-                if newer is not None:
-                    point = newer
-                    self.result_point = point
-                continue
-            if goal is None:
-                lo, far = (
-                    self.nav_cfg.standoff_m[0],
-                    self.nav_cfg.standoff_m[1] + self.nav_cfg.standoff_extra_m,
-                )
-                raise _Stop(
-                    ErrorCode.GOAL_OCCUPIED,
-                    f"no free pose with line of sight {lo:.2f}-{far:.2f} m from the object at "
-                    f"{np.round(point, 2).tolist()}",
-                )
-            self.result_goal = (float(goal[0]), float(goal[1]), float(goal[2]))
-            try:
-                self._drive(self.result_goal)
-                return
-            except _Stop as stop:
-                if stop.code not in _PLAN_CODES or attempt == self.s.approach_attempts - 1:
-                    raise
-                self.enter("plan", f"{stop.message}: choosing another standoff")
-                if stop.code is ErrorCode.NO_VALID_PATH:
-                    self._get_closer(point)
+                if last or not self._get_closer(point):
+                    lo, far = (
+                        self.nav_cfg.standoff_m[0],
+                        self.nav_cfg.standoff_m[1] + self.nav_cfg.standoff_extra_m,
+                    )
+                    raise _Stop(
+                        ErrorCode.GOAL_OCCUPIED,
+                        f"no free pose with line of sight {lo:.2f}-{far:.2f} m from the object at "
+                        f"{np.round(point, 2).tolist()}",
+                    )
+            else:
+                self.result_goal = (float(goal[0]), float(goal[1]), float(goal[2]))
+                try:
+                    self._drive(self.result_goal)
+                    return
+                except _Stop as stop:
+                    if stop.code not in _PLAN_CODES or last:
+                        raise
+                    self.enter("plan", f"{stop.message}: choosing another standoff")
+                    if stop.code is ErrorCode.NO_VALID_PATH:
+                        self._get_closer(point)
             newer = self._localize(final=False)
             if newer is not None:
                 point = newer
