@@ -5,7 +5,9 @@ The pyramid is the language field's (robot.yaml ``language.crop_pyramid``, LERF 
 a 320 x 180 side-camera keyframe; each level is one ``encode_images`` call, as the pyramid worker
 makes them. The budget (issue 5) is 1 s per 212 x 120 keyframe on the project's 2-core CPU; this
 benchmark reports the time and does not assert it (the machine is shared). Run as
-``python benchmarks/bench_encoders.py`` or ``pytest benchmarks/bench_encoders.py -m slow -s``.
+``python benchmarks/bench_encoders.py [--weights A.safetensors B.safetensors ...]`` (several weights
+files are measured in turn in one process, the first as the baseline of the ratios) or
+``pytest benchmarks/bench_encoders.py -m slow -s``.
 """
 
 from __future__ import annotations
@@ -63,22 +65,28 @@ def measure_crops_per_s(enc: CompactEncoder, side: int, n: int = 2048) -> float:
     return n / (time.perf_counter() - t0)
 
 
-def run_all() -> list[dict]:
-    enc = CompactEncoder()
+def run_all(weights: list[str | None] | None = None) -> list[dict]:
+    """Measure each weights file (None: the bundled one); ratios against the first."""
     print(
         f"compact encoder benchmark: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
         f"torch {torch.__version__}, {torch.get_num_threads()} threads"
     )
-    for side in (12, 32, 54):
-        print(f"  {side}x{side} crops: {measure_crops_per_s(enc, side):8.0f} crops/s")
-    results = []
-    for camera in ("front", "left"):
-        r = measure_pyramid(enc, _keyframe(camera))
-        results.append(r)
-        print(
-            f"  pyramid {r['size']} ({camera}): {r['crops']} crops {r['crops_per_level']}: "
-            f"median {r['median_s'] * 1000:.0f} ms, best {r['min_s'] * 1000:.0f} ms per keyframe"
-        )
+    frames = {camera: _keyframe(camera) for camera in ("front", "left")}
+    results: list[dict] = []
+    for w in weights or [None]:
+        enc = CompactEncoder(w)
+        print(f" weights {w or 'bundled'}:")
+        for side in (12, 32, 54):
+            print(f"  {side}x{side} crops: {measure_crops_per_s(enc, side):8.0f} crops/s")
+        for camera, rgb in frames.items():
+            r = measure_pyramid(enc, rgb) | {"weights": w, "camera": camera}
+            base = next((b for b in results if b["camera"] == camera), r)
+            results.append(r)
+            print(
+                f"  pyramid {r['size']} ({camera}): {r['crops']} crops {r['crops_per_level']}: "
+                f"median {r['median_s'] * 1000:.0f} ms, best {r['min_s'] * 1000:.0f} ms per keyframe "
+                f"({r['median_s'] / base['median_s']:.2f}x the first weights)"
+            )
     return results
 
 
@@ -89,4 +97,8 @@ def test_encoder_throughput():
 
 
 if __name__ == "__main__":
-    run_all()
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--weights", nargs="+", help="weights files to compare (default: the bundled one)")
+    run_all(ap.parse_args().weights)

@@ -8,7 +8,8 @@ Safety lives here, below every caller:
   reply with the request's sequence number, and is repeated up to ``retries`` times with the *same*
   sequence number (the controller answers a repeated request without executing it twice). Garbage,
   corrupt and late frames on the line are skipped by the resynchronising parser. A reply already in
-  the port's buffer when the wait ends counts: a starved host thread that reads it late saw no fault.
+  the port's buffer when the wait ends counts: a starved host thread that reads it late saw no fault;
+  nor is pyserial's "Write timeout" one (raised after the frame went out when the thread ran late).
 - Supervision: a monitor thread polls STATUS every ``poll_period_s`` (which also keeps the
   controller's host watchdog fed). While a HOME or MOVE_TO is in progress, less than
   ``stall_min_progress_m`` of travel over ``stall_timeout_s`` is a stall.
@@ -67,6 +68,7 @@ class LinkStats:
     retries: int
     timeouts: int  # attempts with no valid matching reply within timeout_s
     failures: int  # transactions that ran out of attempts or hit a port error
+    write_timeouts: int  # writes pyserial reported as timed out (the attempt went on, see _transact_locked)
     crc_errors: int  # frames rejected by the CRC (from the parser)
     oversize_frames: int  # start bytes followed by an impossible length
     discarded_bytes: int  # bytes skipped while resynchronising
@@ -74,6 +76,9 @@ class LinkStats:
     bad_replies: int  # valid frames whose payload did not decode
     last_rtt_s: float  # request written -> matching reply parsed, last successful attempt
     max_rtt_s: float
+    # How late the driver's own thread got to look at the port after an attempt's deadline: a host
+    # starved of CPU (or of the interpreter) shows here, not in the controller's replies.
+    max_overrun_s: float = 0.0
 
 
 @dataclass
@@ -83,10 +88,12 @@ class _Counters:
     retries: int = 0
     timeouts: int = 0
     failures: int = 0
+    write_timeouts: int = 0
     stale_replies: int = 0
     bad_replies: int = 0
     last_rtt_s: float = 0.0
     max_rtt_s: float = 0.0
+    max_overrun_s: float = 0.0
 
 
 @dataclass
@@ -255,6 +262,7 @@ class SerialTorso(Torso):
             retries=n.retries,
             timeouts=n.timeouts,
             failures=n.failures,
+            write_timeouts=n.write_timeouts,
             crc_errors=p.crc_errors,
             oversize_frames=p.oversize,
             discarded_bytes=p.discarded_bytes,
@@ -262,6 +270,7 @@ class SerialTorso(Torso):
             bad_replies=n.bad_replies,
             last_rtt_s=n.last_rtt_s,
             max_rtt_s=n.max_rtt_s,
+            max_overrun_s=n.max_overrun_s,
         )
 
     @property
@@ -372,7 +381,14 @@ class SerialTorso(Torso):
                 n.attempts += 1
                 n.retries += attempt > 0
                 t0 = time.monotonic()
-                self._serial.write(frame)
+                try:
+                    self._serial.write(frame)
+                except serial.SerialTimeoutException:
+                    # pyserial checks its write timeout after os.write has taken the frame, so a
+                    # thread that lost the CPU mid-call gets "Write timeout" with the frame sent (a
+                    # monitor's mission ended HARDWARE_FAULT so). Wait for the reply as usual: a line
+                    # that really is stuck answers nothing and the retries run out.
+                    n.write_timeouts += 1
                 st = self._await_reply(seq, cmd.reply, t0 + self._hw.timeout_s)
                 if st is not None:
                     n.last_rtt_s = time.monotonic() - t0
@@ -404,6 +420,7 @@ class SerialTorso(Torso):
                 return st
         # Past the deadline, a reply already waiting in the port's buffer is still taken: the thread
         # may have got the CPU late (a starved host process), which says nothing about the controller.
+        self._n.max_overrun_s = max(self._n.max_overrun_s, time.monotonic() - deadline)
         self._serial.timeout = 0
         st = self._match(self._parser.feed(self._serial.read(self._serial.in_waiting)), seq, reply_cmd)
         if st is not None:

@@ -1,8 +1,8 @@
 """Close-range coverage of a room for object search: where to stand to see most of what is unseen.
 
-An object is recognised only from a few metres (the compact encoder's training views are 0.8-3.2 m,
-and a 10 cm object is a handful of pixels beyond that), so a search must bring the cameras within
-``range_m`` of every surface an object may sit on. The targets are the grid's occupied cells
+A small object is recognised only from a few metres (a 10 cm object is a handful of pixels beyond
+3 m in a 212 x 120 keyframe), so a search must bring the cameras within ``range_m`` of every
+surface an object may sit on. The targets are the grid's occupied cells
 (furniture, counters, shelves, walls) and its unknown cells next to free ones (the edge of the
 unseen); a target is covered once the robot has scanned within ``range_m`` of it. The gain of a cell
 is the number of uncovered targets within ``min_range_m``-``range_m`` of it (one FFT convolution

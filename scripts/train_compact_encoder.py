@@ -1,7 +1,7 @@
 """Render training crops in the simulator and train the compact encoder (image CNN + text projection).
 
     nice -n 10 .venv/bin/python scripts/train_compact_encoder.py \
-        --out mapping/language/encoders/weights/compact_v2.safetensors
+        --out mapping/language/encoders/weights/compact_v3.safetensors
 
 Steps: (1) render random views of all four scenes and cut labelled crops (:mod:`sim.crops`);
 (2) embed every class's training texts once with the frozen MiniLM; (3) train the image tower and
@@ -27,18 +27,31 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F
+from safetensors import safe_open
+from safetensors.torch import load_file
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from hardware.config import load_robot_config  # noqa: E402
 from mapping.language.encoders.compact import (  # noqa: E402
+    CHANNELS,
     INPUT_SIZE,
     MINILM_DIM,
+    CompactEncoder,
     ImageTower,
     load_minilm,
     save_weights,
 )
-from sim.crops import GENERIC_KEY, GENERIC_PHRASES, CropSet, build_classes, concat, render_crops  # noqa: E402
+from sim.crops import (  # noqa: E402
+    GENERIC_KEY,
+    GENERIC_PHRASES,
+    CropSet,
+    build_classes,
+    concat,
+    object_key,
+    render_crops,
+)
+from sim.eval_views import evaluate_views, summarize  # noqa: E402
 from sim.scene import REQUIRED_OBJECTS, load_scene, scene_names  # noqa: E402
 
 LERF_TEMPERATURE = 10.0
@@ -89,9 +102,14 @@ def negatives(text_emb: torch.Tensor, proj: torch.Tensor, idx: list[int]) -> tor
     return F.normalize(text_emb[idx] @ proj.T, dim=-1)
 
 
-def relevancy_loss(f: torch.Tensor, t: torch.Tensor, neg: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+def relevancy_loss(
+    f: torch.Tensor, t: torch.Tensor, neg: torch.Tensor, target: torch.Tensor, same_scene: torch.Tensor
+) -> torch.Tensor:
     """Binary cross-entropy on LERF's relevancy logit 10 (f.t - max_k f.neg_k), the quantity a query
-    thresholds: a crop's own object text above the canonical negatives, every other object text below.
+    thresholds: a crop's own object text above the canonical negatives, the other object texts of its
+    scene (``same_scene`` (B, C) bool) below. Look-alikes of other scenes are not pushed below: the
+    kitchen's red mug and the workspace's "red coffee mug" are the same thing to a query, and pushing
+    each below the other's texts drove the held-out "red mug" relevancy from 0.70 to 0.46.
     InfoNCE alone ranks the classes but leaves the negatives far from all object crops, so any object
     name scored > 0.5 on any object's crop. f (B, D), t (C, D) object texts, neg (K, D),
     target (B, C) one-hot (all zero for background crops)."""
@@ -99,7 +117,7 @@ def relevancy_loss(f: torch.Tensor, t: torch.Tensor, neg: torch.Tensor, target: 
     pos = target > 0
     loss_pos = F.softplus(-logit[pos]).mean() if pos.any() else logit.sum() * 0
     # The hardest few other objects per crop: most of the C - 1 are easy and would dilute the mean.
-    hard = logit.masked_fill(pos, -1e4).topk(5, dim=1).values
+    hard = logit.masked_fill(pos | ~same_scene, -1e4).topk(5, dim=1).values
     return loss_pos + F.softplus(hard).mean()
 
 
@@ -169,16 +187,99 @@ def evaluate(model, proj, minilm, data: CropSet, classes, scenes) -> dict:
         out["other_names_relevancy_lt_0.5"] = tot["other"] / max(tot["n"], 1)
         out["background_max_relevancy_lt_0.5"] = tot["bg_ok"] / max(tot["bg_n"], 1)
         out["object_crops"], out["background_crops"] = tot["n"], tot["bg_n"]
+        out["by_distance"] = by_distance(img, enc, data, classes, scenes, neg)
     model.train()
     return out
+
+
+DISTANCE_BINS_M = ((0.0, 2.0), (2.0, 3.2), (3.2, 4.5), (4.5, 99.0))
+
+
+def by_distance(img, enc, data: CropSet, classes, scenes, neg) -> dict:
+    """Object-crop metrics of the scenes' queried names by camera-to-object distance (all scenes)."""
+    qi = torch.full((len(data.label),), -1)
+    q_all, offset = [], 0
+    for si, scene in enumerate(scenes):  # one (15 * n_scenes, D) name matrix; a crop ranks its scene's
+        names = REQUIRED_OBJECTS[scene.name]
+        q_all.append(enc(names))
+        key_to_q = {c.key: names.index(c.query) for c in classes if c.query in names}
+        cls_q = torch.tensor([key_to_q.get(c.key, -1) for c in classes])
+        m = torch.from_numpy(data.scene == si)
+        lab_q = cls_q[torch.from_numpy(data.label)]
+        qi[m & (lab_q >= 0)] = lab_q[m & (lab_q >= 0)] + offset
+        offset += len(names)
+    q = torch.cat(q_all)
+    span = torch.tensor([len(REQUIRED_OBJECTS[s.name]) for s in scenes]).cumsum(0)
+    dist = torch.from_numpy(np.nan_to_num(data.distance, nan=-1.0))
+    out = {}
+    for lo, hi in DISTANCE_BINS_M:
+        m = (qi >= 0) & (dist >= lo) & (dist < hi)
+        if not m.any():
+            continue
+        own = qi[m]
+        scene_of = torch.bucketize(own, span, right=True)  # the crop's scene: its names' block
+        start = torch.cat([torch.zeros(1, dtype=span.dtype), span])[scene_of]
+        rel = relevancy(img[m], q, neg)
+        sims = img[m] @ q.T
+        cols = torch.arange(q.shape[0])[None]
+        in_scene = (cols >= start[:, None]) & (cols < span[scene_of][:, None])
+        rows = torch.arange(len(own))
+        top1 = (sims.masked_fill(~in_scene, -9).argmax(1) == own).float().mean()
+        rel_own = rel[rows, own]
+        other = rel.masked_fill(~in_scene, 0).scatter(1, own[:, None], 0.0).max(1).values
+        out[f"{lo:g}-{hi:g} m"] = {
+            "object_crops": int(m.sum()),
+            "name_top1": float(top1),
+            "name_relevancy_gt_0.5": float((rel_own > 0.5).float().mean()),
+            "name_relevancy_mean": float(rel_own.mean()),
+            "other_names_relevancy_lt_0.5": float((other < 0.5).float().mean()),
+        }
+    return out
+
+
+def view_evaluation(weights: Path, robot, scenes, args) -> dict:
+    """Whole-pyramid metrics (:mod:`sim.eval_views`) of ``weights`` on ``args.view_eval`` new views per
+    scene (seeds of their own, never rendered for training)."""
+    if args.view_eval <= 0:
+        return {}
+    encoder = CompactEncoder(weights)
+    results = []
+    for i, scene in enumerate(scenes):
+        t0 = time.time()
+        results += evaluate_views(
+            encoder,
+            scene,
+            robot,
+            args.view_eval,
+            seed=10_000 + args.seed * 100 + i,
+            max_distance_m=args.max_distance,
+        )
+        log(f"view evaluation: {scene.name} in {time.time() - t0:.0f} s")
+    out = summarize(results, robot.language.found_threshold)
+    log(
+        f"view evaluation: {out.get('object_views', out.get('n', 0))} object views, own >= threshold "
+        f"{out.get('own_ge_threshold', 0):.3f}, other >= 0.5 {out.get('other_ge_0.5', 0):.3f}, "
+        f"false alarms {out.get('false_alarm_rate', 0):.3f}"
+    )
+    return out
+
+
+def load_crops(path: Path) -> CropSet:
+    z = np.load(path)
+    fields = {k: z[k] for k in z.files if k != "scene_names"}
+    fields.setdefault("distance", np.full(len(fields["label"]), np.nan, np.float32))  # older caches
+    return CropSet(**fields, scene_names=list(z["scene_names"]))
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", required=True, type=Path, help="weights file to write (.safetensors)")
-    ap.add_argument("--views", type=int, default=600, help="rendered views per scene")
+    ap.add_argument("--views", type=int, default=1000, help="rendered views per scene")
     ap.add_argument("--heldout", type=float, default=0.15, help="fraction of each scene's views held out")
-    ap.add_argument("--epochs", type=int, default=24)
+    ap.add_argument(
+        "--max-distance", type=float, default=5.0, help="aimed views look at their object from 0.8 m to this"
+    )
+    ap.add_argument("--epochs", type=int, default=40)
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--lr", type=float, default=3e-3)
     ap.add_argument(
@@ -190,12 +291,28 @@ def main(argv: list[str] | None = None) -> int:
         default=1.0,
         help="weight of the LERF-relevancy loss (own text above the canonical negatives, others below)",
     )
+    ap.add_argument(
+        "--channels",
+        default=",".join(map(str, CHANNELS)),
+        help="image tower stage widths, comma-separated (default %(default)s)",
+    )
     ap.add_argument("--seed", type=int, default=0)
     # One thread by default: on a shared, oversubscribed CPU two spinning OpenMP threads made a step
     # 10x slower than one (measured: 6 s vs 0.6 s per batch of 256).
     ap.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     ap.add_argument(
         "--data", type=Path, help="cache of the rendered crops (.npz): loaded if present, else written"
+    )
+    ap.add_argument(
+        "--view-eval",
+        type=int,
+        default=100,
+        help="views per scene for the whole-pyramid evaluation (sim/eval_views.py; 0: skip)",
+    )
+    ap.add_argument(
+        "--eval-weights",
+        type=Path,
+        help="evaluate this weights file on the held-out crops (metrics as JSON) instead of training",
     )
     args = ap.parse_args(argv)
     t_start = time.time()
@@ -207,8 +324,9 @@ def main(argv: list[str] | None = None) -> int:
     log(f"{len(classes)} classes, {sum(len(c.texts) for c in classes)} training texts")
 
     if args.data is not None and args.data.is_file():
-        z = np.load(args.data)
-        data = CropSet(**{k: z[k] for k in z.files if k != "scene_names"}, scene_names=list(z["scene_names"]))
+        data = load_crops(args.data)
+        if data.scene_names != [s.name for s in scenes]:
+            raise SystemExit(f"{args.data}: scenes {data.scene_names}, expected {[s.name for s in scenes]}")
         log(f"loaded {len(data.label)} crops from {args.data}")
     else:
         sets = []
@@ -223,6 +341,7 @@ def main(argv: list[str] | None = None) -> int:
                     seed=args.seed * 100 + i,
                     size=INPUT_SIZE,
                     heldout_fraction=args.heldout,
+                    max_distance_m=args.max_distance,
                     view_offset=i * args.views,
                     progress=lambda k, s=scene.name: log(f"  {s}: {k}/{args.views} views"),
                 )  # fmt: skip
@@ -237,6 +356,15 @@ def main(argv: list[str] | None = None) -> int:
     log(f"crops: {len(train.label)} train, {len(held.label)} held out; data {t_data:.0f} s")
 
     minilm = load_minilm()
+    if args.eval_weights is not None:
+        state = load_file(str(args.eval_weights))
+        with safe_open(str(args.eval_weights), "pt") as f:
+            model = ImageTower(MINILM_DIM, tuple(int(c) for c in f.metadata()["channels"].split(",")))
+        model.load_state_dict({k[len("image.") :]: v for k, v in state.items() if k.startswith("image.")})
+        ev = evaluate(model, state["text_proj.weight"], minilm, held, classes, scenes)
+        ev["views"] = view_evaluation(args.eval_weights, robot, scenes, args)
+        print(json.dumps(ev, indent=1))
+        return 0
     texts = [t for c in classes for t in c.texts]
     text_emb = minilm.encode(texts, convert_to_tensor=True, normalize_embeddings=True).float().clone()
     text_idx, k = [], 0
@@ -245,8 +373,12 @@ def main(argv: list[str] | None = None) -> int:
         k += len(c.texts)
     generic = next(i for i, c in enumerate(classes) if c.key == GENERIC_KEY)
     is_object = torch.tensor([not c.key.startswith("background:") for c in classes])
+    key_index = {c.key: i for i, c in enumerate(classes)}
+    in_scene = torch.zeros(len(scenes), len(classes), dtype=torch.bool)  # (S, C): a class of the scene
+    for si, scene in enumerate(scenes):
+        in_scene[si, [key_index[object_key(o)] for o in scene.objects]] = True
 
-    model = ImageTower(MINILM_DIM)
+    model = ImageTower(MINILM_DIM, tuple(int(c) for c in args.channels.split(",")))
     proj = torch.nn.Parameter(torch.eye(MINILM_DIM))
     logit_scale = torch.nn.Parameter(torch.tensor(math.log(1 / 0.07)))
     opt = torch.optim.AdamW(
@@ -291,8 +423,9 @@ def main(argv: list[str] | None = None) -> int:
             tl = logits.T[present].log_softmax(1)  # (P, B)
             tp = target.T[present]
             loss_t2i = -((tp * tl).sum(1) / tp.sum(1)).mean()
+            same_scene = in_scene[torch.from_numpy(train.scene[b])][:, is_object]
             loss_rel = relevancy_loss(f, t[is_object], negatives(text_emb, proj, text_idx[generic]),
-                                      target[:, is_object])  # fmt: skip
+                                      target[:, is_object], same_scene)  # fmt: skip
             loss = (
                 0.5 * (loss_i2t + loss_t2i)
                 + args.rel_weight * loss_rel
@@ -318,9 +451,9 @@ def main(argv: list[str] | None = None) -> int:
         )
     t_train = time.time() - t_train0
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    save_weights(
-        args.out, model.eval(), proj.detach(), {"seed": str(args.seed), "views_per_scene": str(args.views)}
-    )
+    meta = {k: str(v) for k, v in (("seed", args.seed), ("views_per_scene", args.views),
+                                    ("max_distance_m", args.max_distance))}  # fmt: skip
+    save_weights(args.out, model.eval(), proj.detach(), meta)
     report = {
         "weights": args.out.name,
         "weights_bytes": args.out.stat().st_size,
@@ -331,6 +464,7 @@ def main(argv: list[str] | None = None) -> int:
         "train_crops": len(train.label),
         "heldout_crops": len(held.label),
         "views_per_scene": args.views,
+        "max_distance_m": args.max_distance,
         "heldout_fraction": args.heldout,
         "epochs": args.epochs,
         "steps": total,
@@ -341,6 +475,7 @@ def main(argv: list[str] | None = None) -> int:
         "final_logit_scale": float(logit_scale.exp()),
         "projection_dist_from_identity": float((proj - eye).norm()),
         "heldout": ev,
+        "views": view_evaluation(args.out, robot, scenes, args),
         "class_texts": {c.key: list(c.texts) for c in classes},
     }
     Path(str(args.out.with_suffix("")) + ".json").write_text(json.dumps(report, indent=1) + "\n")

@@ -1,10 +1,10 @@
 """Training crops for the compact image encoder, rendered by the simulator (training data only).
 
-Random robot poses in every scene look at objects from 0.8-3.2 m (plus some unaimed views) with any
-of the robot's cameras at the mapper's image size (native / ``mapping.image_downscale``), torso
-height and light intensity/tint random per view. From each view square crops are cut as the
-language field's crop pyramid cuts them (zero padding outside the image), then resized with the
-encoder's own :func:`~mapping.language.encoders.base.resize_crops`:
+Random robot poses in every scene look at objects from 0.8 m to ``max_distance_m`` (plus some
+unaimed views) with any of the robot's cameras at the mapper's image size (native /
+``mapping.image_downscale``), torso height and light intensity/tint random per view. From each view
+square crops are cut as the language field's crop pyramid cuts them (zero padding outside the
+image), then resized with the encoder's own :func:`~mapping.language.encoders.base.resize_crops`:
 
 - object crops around visible objects, tight to loose (0.5-2.6x the object's 2D box), off-centre,
   partly occluded or cut by the image edge; labelled with the object when it dominates the crop;
@@ -22,16 +22,16 @@ from __future__ import annotations
 import colorsys
 import math
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
-from hardware.config import RobotConfig
+from hardware.config import Camera, RobotConfig
 from mapping.language.encoders.base import resize_crops
 from sim.ground_truth import boxes_2d
 from sim.scene import REQUIRED_OBJECTS, Scene, SceneObject
-from sim.world import PoseInCollision, SimWorld
+from sim.world import PoseInCollision, RenderOutput, SimWorld
 
 GENERIC_PHRASES = ("object", "things", "stuff", "texture")
 GENERIC_KEY = "background:generic"
@@ -79,7 +79,9 @@ class CropClass:
 class CropSet:
     """Rendered crops. images (N, S, S, 3) uint8 RGB; label (N,) int64 class index; generic (N,) bool
     (a background crop: the generic phrases are positives too); view (N,) int64 global view id;
-    scene (N,) int64 index into ``scene_names``; heldout (N,) bool (from the held-out views)."""
+    scene (N,) int64 index into ``scene_names``; heldout (N,) bool (from the held-out views);
+    distance (N,) float32 camera-to-object centre in metres (NaN for background crops; for the
+    evaluation's breakdown by range)."""
 
     images: np.ndarray
     label: np.ndarray
@@ -87,12 +89,13 @@ class CropSet:
     view: np.ndarray
     scene: np.ndarray
     heldout: np.ndarray
+    distance: np.ndarray
     scene_names: list[str]
 
     def subset(self, mask: np.ndarray) -> CropSet:
         return CropSet(
             self.images[mask], self.label[mask], self.generic[mask], self.view[mask], self.scene[mask],
-            self.heldout[mask], self.scene_names,
+            self.heldout[mask], self.distance[mask], self.scene_names,
         )  # fmt: skip
 
 
@@ -209,8 +212,8 @@ class _Sampler:
 
     def label(
         self, seg_crop: np.ndarray, reg_crop: np.ndarray, counts_all: np.ndarray
-    ) -> tuple[int, bool] | None:
-        """(class index, is background) of a crop, or None when it is ambiguous."""
+    ) -> tuple[int, bool, int] | None:
+        """(class index, is background, object index or -1) of a crop, or None when it is ambiguous."""
         area = seg_crop.size
         ids = seg_crop[seg_crop >= 0]
         if ids.size < 0.03 * area:  # background
@@ -218,13 +221,13 @@ class _Sampler:
             if valid.size:
                 r = np.bincount(valid, minlength=len(REGION_TEXTS))
                 if r.max() >= 0.5 * area:
-                    return int(self.region_class[r.argmax()]), True
-            return self.generic_class, True
+                    return int(self.region_class[r.argmax()]), True, -1
+            return self.generic_class, True, -1
         c = np.bincount(ids, minlength=len(counts_all))
         i = int(c.argmax())
         frac_crop, frac_obj = c[i] / area, c[i] / max(counts_all[i], 1)
         if frac_crop >= 0.15 and (frac_obj >= 0.5 or frac_crop >= 0.5) and c[i] >= 0.6 * ids.size:
-            return int(self.obj_class[i]), False
+            return int(self.obj_class[i]), False, i
         return None
 
     def sample(self, rgb, seg, reg, per_object: int, n_background: int, max_objects: int, size: int):
@@ -251,7 +254,7 @@ class _Sampler:
                     side,
                 )
             )
-        crops, labels, generic = [], [], []
+        crops, labels, generic, objects = [], [], [], []
         seg1, reg1 = seg + 1, reg + 1  # shifted so that the zero padding reads as "nothing" (-1)
         for u, v, side in squares:
             lab = self.label(_cut(seg1, u, v, side) - 1, _cut(reg1, u, v, side) - 1, counts_all)
@@ -260,13 +263,20 @@ class _Sampler:
             crops.append(resize_crops(_cut(rgb, u, v, side)[None], size)[0])
             labels.append(lab[0])
             generic.append(lab[1])
-        return crops, labels, generic
+            objects.append(lab[2])
+        return crops, labels, generic, objects
 
 
 def _aim_pose(
-    world: SimWorld, robot: RobotConfig, target: np.ndarray | None, cam: str, rng: np.random.Generator
+    world: SimWorld,
+    robot: RobotConfig,
+    target: np.ndarray | None,
+    cam: str,
+    rng: np.random.Generator,
+    max_distance_m: float,
 ) -> bool:
-    """Put the robot at a random free pose; with ``target`` (x, y) so that camera ``cam`` faces it."""
+    """Put the robot at a random free pose; with ``target`` (x, y) so that camera ``cam`` faces it
+    from 0.8 m to ``max_distance_m``."""
     Wr, Dr = world.scene.room.size_m
     cam_yaw = robot.camera(cam).extrinsic.rpy[2]
     for _ in range(30):
@@ -274,7 +284,7 @@ def _aim_pose(
             x, y = rng.uniform(0.3, Wr - 0.3), rng.uniform(0.3, Dr - 0.3)
             yaw = rng.uniform(-math.pi, math.pi)
         else:
-            d, bearing = rng.uniform(0.8, 3.2), rng.uniform(-math.pi, math.pi)
+            d, bearing = rng.uniform(0.8, max_distance_m), rng.uniform(-math.pi, math.pi)
             x, y = target[0] + d * math.cos(bearing), target[1] + d * math.sin(bearing)
             yaw = bearing + math.pi - cam_yaw + rng.normal(0.0, 0.25)
         try:
@@ -283,6 +293,57 @@ def _aim_pose(
         except PoseInCollision:
             continue
     return False
+
+
+@dataclass(frozen=True)
+class RandomView:
+    """One rendered view of :func:`random_views`: index ``k``, the camera, and its render (rgb, seg,
+    depth, T_world_cam at the mapper's image size)."""
+
+    k: int
+    camera: Camera
+    render: RenderOutput
+
+
+def random_views(
+    world: SimWorld,
+    robot: RobotConfig,
+    n_views: int,
+    rng: np.random.Generator,
+    max_distance_m: float,
+) -> Iterator[RandomView]:
+    """Render up to ``n_views`` random views of ``world``'s scene (see the module docstring: aimed at
+    a queried object half the time, at any object 35 %, unaimed 15 %; random camera, torso height,
+    light intensity and tint), at the mapper's image size. Views whose pose finds no free spot are
+    skipped (their index too). The lights are restored afterwards."""
+    scene = world.scene
+    queried = [scene.object(n) for n in REQUIRED_OBJECTS.get(scene.name, [])]
+    s = robot.mapping.image_downscale
+    light0 = world.model.light_diffuse.copy()
+    try:
+        for k in range(n_views):
+            cam = robot.cameras[int(rng.integers(len(robot.cameras)))]
+            r = rng.random()
+            if r < 0.85:
+                pool = queried if (queried and r < 0.5) else scene.objects
+                target = np.asarray(pool[int(rng.integers(len(pool)))].pos[:2])
+            else:
+                target = None
+            if not _aim_pose(world, robot, target, cam.name, rng, max_distance_m):
+                continue
+            world.set_torso_height(rng.uniform(robot.torso.min_height_m, robot.torso.max_height_m))
+            tint = rng.uniform(0.55, 1.45) * (1 + rng.normal(0, 0.08, 3))
+            world.model.light_diffuse[:] = np.clip(light0 * tint, 0, 1)
+            yield RandomView(k, cam, world.render(cam.name, cam.resolution[0] // s, cam.resolution[1] // s))
+    finally:
+        world.model.light_diffuse[:] = light0
+
+
+def object_centres(scene: Scene) -> np.ndarray:
+    """(O, 3) centres of ``scene.objects`` in the map frame (``pos`` is the bottom centre)."""
+    return np.array(
+        [(o.pos[0], o.pos[1], o.pos[2] + o.size_m[2] / 2) for o in scene.objects], np.float64
+    ).reshape(-1, 3)
 
 
 def render_crops(
@@ -297,6 +358,7 @@ def render_crops(
     per_object: int = 4,
     n_background: int = 5,
     max_objects: int = 6,
+    max_distance_m: float = 3.2,
     view_offset: int = 0,
     progress: Callable[[int], None] | None = None,
 ) -> CropSet:
@@ -307,45 +369,35 @@ def render_crops(
     """
     rng = np.random.default_rng(seed)
     sampler = _Sampler(classes, scene, rng)
-    queried = [scene.object(n) for n in REQUIRED_OBJECTS.get(scene.name, [])]
     s = robot.mapping.image_downscale
-    images, labels, generic, views = [], [], [], []
+    images, labels, generic, views, distance = [], [], [], [], []
+    centres = object_centres(scene)
     n_train = int(round(n_views * (1 - heldout_fraction)))
     with SimWorld(scene, robot) as world:
-        light0 = world.model.light_diffuse.copy()
-        for k in range(n_views):
-            cam = robot.cameras[int(rng.integers(len(robot.cameras)))]
-            r = rng.random()
-            if r < 0.85:
-                pool = queried if (queried and r < 0.5) else scene.objects
-                target = np.asarray(pool[int(rng.integers(len(pool)))].pos[:2])
-            else:
-                target = None
-            if not _aim_pose(world, robot, target, cam.name, rng):
-                continue
-            world.set_torso_height(rng.uniform(robot.torso.min_height_m, robot.torso.max_height_m))
-            tint = rng.uniform(0.55, 1.45) * (1 + rng.normal(0, 0.08, 3))
-            world.model.light_diffuse[:] = np.clip(light0 * tint, 0, 1)
-            W, H = cam.resolution[0] // s, cam.resolution[1] // s
-            out = world.render(cam.name, W, H)
-            reg = _regions(scene, out.depth, cam.intrinsics.matrix(1 / s), out.T_world_cam)
-            c, lab, gen = sampler.sample(out.rgb, out.seg, reg, per_object, n_background, max_objects, size)
+        for view in random_views(world, robot, n_views, rng, max_distance_m):
+            out = view.render
+            reg = _regions(scene, out.depth, view.camera.intrinsics.matrix(1 / s), out.T_world_cam)
+            c, lab, gen, obj = sampler.sample(
+                out.rgb, out.seg, reg, per_object, n_background, max_objects, size
+            )
             images += c
             labels += lab
             generic += gen
-            views += [k] * len(c)
-            if progress is not None and (k + 1) % 50 == 0:
-                progress(k + 1)
-        world.model.light_diffuse[:] = light0
+            views += [view.k] * len(c)
+            d = np.linalg.norm(centres - out.T_world_cam[:3, 3], axis=1)
+            distance += [float(d[i]) if i >= 0 else math.nan for i in obj]
+            if progress is not None and (view.k + 1) % 50 == 0:
+                progress(view.k + 1)
     n = len(images)
-    view = np.asarray(views, np.int64)
+    view_ids = np.asarray(views, np.int64)
     return CropSet(
         images=np.stack(images) if n else np.zeros((0, size, size, 3), np.uint8),
         label=np.asarray(labels, np.int64),
         generic=np.asarray(generic, bool),
-        view=view + view_offset,
+        view=view_ids + view_offset,
         scene=np.zeros(n, np.int64),
-        heldout=view >= n_train,
+        heldout=view_ids >= n_train,
+        distance=np.asarray(distance, np.float32),
         scene_names=[scene.name],
     )
 
@@ -359,5 +411,6 @@ def concat(sets: list[CropSet]) -> CropSet:
         view=np.concatenate([s.view for s in sets]),
         scene=np.concatenate([np.full(len(s.label), i, np.int64) for i, s in enumerate(sets)]),
         heldout=np.concatenate([s.heldout for s in sets]),
+        distance=np.concatenate([s.distance for s in sets]),
         scene_names=[s.scene_names[0] for s in sets],
     )

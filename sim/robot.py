@@ -118,6 +118,7 @@ class SimRobot:
                 "frames_received": self.torso_controller.frames_received,
                 "replies_sent": self.torso_controller.replies_sent,
                 "bytes_dropped": self.torso_controller.bytes_dropped,
+                "max_serve_gap_ms": round(self.torso_controller.max_serve_gap_s * 1000, 1),
             },
         }
         if self._torso is not None:
@@ -125,6 +126,7 @@ class SimRobot:
             out["torso_link"] = {
                 **{k: v for k, v in asdict(link).items() if not k.endswith("_s")},
                 "max_rtt_ms": round(link.max_rtt_s * 1000, 1),
+                "max_overrun_ms": round(link.max_overrun_s * 1000, 1),
             }
         return out
 

@@ -153,9 +153,9 @@ class FindObjectSettings:
     max_frontiers: exploration stops (closer looks, frontiers, viewpoints) per run before NOT_FOUND
     (targets that cannot be planned to do not count, up to three times as many tries).
     viewpoint_spacing_m: a viewpoint lies at least this far from every place the robot scanned from.
-    look_range_m: objects are recognised from at most about this far (the compact encoder's training
-    views are 0.8-3.2 m): exploration stops are chosen to bring the cameras this close to the
-    surfaces not yet seen from nearby (:func:`nav.coverage.coverage_gain`).
+    look_range_m: small objects are recognised from at most about this far (a 10 cm object is a
+    handful of pixels at 3 m in a 212 x 120 keyframe): exploration stops are chosen to bring the
+    cameras this close to the surfaces not yet seen from nearby (:func:`nav.coverage.coverage_gain`).
     min_view_gain_m2: a viewpoint must bring at least this much unseen surface (grid area) into range.
     lookout_score: a map candidate scoring at least this (but under the found threshold) is worth a
     closer look: the next stop is a free cell ``lookout_m`` from it, before any other stop.
@@ -828,16 +828,21 @@ class _Run:
         """No standoff of ``point`` (3,) is free, or no path leads to one: the map between here and
         there is not yet known well (a first aid kit mapped from 7 m across a kitchen lay in a free
         region of its own). Drive to the reachable free cell nearest to the object and scan there
-        once, so the map joins up; True when it did. Nothing when the robot is already within 0.5 m
-        of that cell (a closed pocket stays closed) or cannot get there."""
+        once, so the map joins up; True when it did. A drive that stops on the way (that cell or the
+        path to it turned out occupied: a printer's mission ended GOAL_OCCUPIED 60 s in, 5 m short
+        of it) scans where the robot stands. Nothing when the robot is already within 0.5 m of that
+        cell (a closed pocket stays closed) or gets less than 0.5 m on its way there."""
         _, inflated = self.world.occupancy(fresh=True)
+        start = np.asarray(self.pose()[:2])
         goal = nearest_free(_only(inflated, self._reachable(inflated)), point[:2], max_m=np.inf)
-        if goal is None or np.linalg.norm(goal - np.asarray(self.pose()[:2])) < 0.5:
+        if goal is None or np.linalg.norm(goal - start) < 0.5:
             return False
         yaw = math.atan2(point[1] - goal[1], point[0] - goal[0])
         self.enter("plan", f"getting closer first, to ({goal[0]:.2f}, {goal[1]:.2f})")
         if not self._drive((float(goal[0]), float(goal[1]), yaw), optional=True):
-            return False
+            if np.linalg.norm(np.asarray(self.pose()[:2]) - start) < 0.5:
+                return False
+            self.enter("plan", f"stopped on the way ({self.drive_failure}): scanning here")
         self._scan((None,))
         return True
 

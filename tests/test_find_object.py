@@ -361,6 +361,32 @@ def test_a_standoff_mapped_from_afar_is_reached_by_getting_closer_first(cfg, kno
     check_stopped(s.base)
 
 
+def test_a_get_closer_drive_stopped_on_the_way_scans_there_and_tries_again(cfg):
+    """No standoff is known free, and the cell the robot drives to for a closer look turns out occupied
+    on the way: it scans where it stopped and tries again (this ended a printer's mission
+    GOAL_OCCUPIED 60 s in, 5 m short of it and 540 s left)."""
+    s = Setup(cfg, start=(-2.0, -1.5, 0.0), settings=ONE_TURN)
+    s.room.set_known((-3.5, -3.5, 0.5, 3.5))
+    blocked: list[tuple[float, float]] = []
+
+    def occupy_then_reveal(pose):
+        if pose[0] > -0.2:
+            s.room.set_known(None)
+        closer = [e.message for e in s.events if e.message.startswith("getting closer first")]
+        if blocked or not closer or math.hypot(pose[0] + 2.0, pose[1] + 1.5) < 0.7:
+            return
+        gx, gy = (float(v) for v in re.findall(r"-?\d+\.\d+", closer[0])[:2])
+        s.room.add_box((gx - 0.3, gy - 0.3, gx + 0.3, gy + 0.3))
+        blocked.append((gx, gy))
+
+    s.world.on_pose = occupy_then_reveal
+    r = s.run(timeout_s=120.0)
+    assert blocked, "the get-closer cell was never occupied"
+    assert r.error_code is ErrorCode.NONE and r.verified, r.message
+    assert any(m.startswith("stopped on the way") for _, _, m in r.events), r.events
+    check_stopped(s.base)
+
+
 def test_timeout_stops_the_base(cfg):
     s = Setup(cfg, visible=lambda w: False, settings=FindObjectSettings(scan_omega=0.5, grid_wait_s=2.0))
     t0 = time.monotonic()

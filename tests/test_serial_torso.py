@@ -420,6 +420,42 @@ def test_a_reply_waiting_when_a_starved_thread_wakes_is_not_a_timeout(robot_cfg,
     assert s1.timeouts == s0.timeouts and s1.failures == s0.failures == 0 and homed.fault is None
 
 
+def test_a_write_timeout_after_the_frame_went_out_is_not_a_link_fault(robot_cfg, emu, homed, monkeypatch):
+    """pyserial raises "Write timeout" when its thread ran past write_timeout during a write, after
+    os.write had sent the frame (a monitor's mission ended HARDWARE_FAULT so): the driver waits for the
+    reply as usual instead of closing the port and latching a fault."""
+    import serial
+
+    port = homed._serial
+    real_write = port.write
+
+    def late_write(frame: bytes) -> int:
+        real_write(frame)
+        raise serial.SerialTimeoutException("Write timeout")
+
+    s0 = homed.link_stats
+    monkeypatch.setattr(port, "write", late_write)
+    assert homed.status().state is not DriveState.FAULT and homed.height() == 0.0
+    monkeypatch.setattr(port, "write", real_write)
+    s1 = homed.link_stats
+    assert s1.write_timeouts - s0.write_timeouts >= 1 and s1.timeouts == s0.timeouts
+    assert s1.failures == s0.failures == 0 and homed.fault is None
+
+
+def test_a_write_that_never_goes_out_still_fails_after_the_retries(robot_cfg, emu, homed, monkeypatch):
+    """A line that takes nothing (every write times out and nothing is sent): the retries run out and
+    the link fault latches, as with a silent controller."""
+    import serial
+
+    def stuck_write(frame: bytes) -> int:
+        raise serial.SerialTimeoutException("Write timeout")
+
+    monkeypatch.setattr(homed._serial, "write", stuck_write)
+    with pytest.raises(SerialProtocolError, match="no valid reply to STATUS"):
+        homed.height()
+    assert homed.fault is not None and homed.link_stats.write_timeouts >= robot_cfg.hardware.torso.retries + 1
+
+
 def test_port_vanishing_surfaces_as_a_link_fault(robot_cfg, emu, homed):
     emu.close()
     with pytest.raises(SerialProtocolError, match="serial link to the torso controller on .* failed|latched"):

@@ -13,6 +13,7 @@ import os
 import random
 import select
 import threading
+import time
 import tty
 from collections import Counter
 
@@ -99,6 +100,7 @@ class TorsoControllerEmulator:
         self.commands_executed: Counter[Command] = Counter()
         self.replies_sent = 0
         self.bytes_dropped = 0
+        self.max_serve_gap_s = 0.0  # longest time between two serve-loop wake-ups (idle: ~_IDLE_GAP_S)
 
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)  # no echo, no CR/LF translation: a byte-transparent line
@@ -218,7 +220,10 @@ class TorsoControllerEmulator:
     # -- protocol ---------------------------------------------------------------------------------
 
     def _serve(self) -> None:
+        last = time.monotonic()
         while not self._closed.is_set():
+            now = time.monotonic()
+            self.max_serve_gap_s, last = max(self.max_serve_gap_s, now - last), now
             try:
                 ready, _, _ = select.select([self._master], [], [], _IDLE_GAP_S)
                 data = os.read(self._master, 4096) if ready else b""

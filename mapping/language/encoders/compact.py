@@ -22,10 +22,10 @@ from torch import nn
 
 from mapping.language.encoders.base import check_crops, check_texts, l2_normalize, resize_crops
 
-DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "compact_v2.safetensors"
+DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "compact_v3.safetensors"
 MINILM_DIM = 384
 INPUT_SIZE = 32
-CHANNELS = (16, 32, 64, 128)
+CHANNELS = (24, 48, 96, 192)
 IMAGE_BATCH = 1024  # crops per forward pass: bounds the activation memory of a large pyramid
 
 
@@ -117,7 +117,7 @@ class CompactEncoder:
     """Bundled sim-trained CNN + MiniLM encoder (see the module docstring); ``name`` is ``"compact"``.
 
     ``weights``: a safetensors file written by :func:`save_weights` (default: the bundled
-    ``weights/compact_v2.safetensors``). Runs on the CPU unless ``device`` says otherwise.
+    ``weights/compact_v3.safetensors``). Runs on the CPU unless ``device`` says otherwise.
     """
 
     name = "compact"
