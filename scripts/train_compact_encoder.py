@@ -256,11 +256,11 @@ def view_evaluation(weights: Path, robot, scenes, args) -> dict:
         )
         log(f"view evaluation: {scene.name} in {time.time() - t0:.0f} s")
     out = summarize(results, robot.language.found_threshold)
-    log(
-        f"view evaluation: {out.get('object_views', out.get('n', 0))} object views, own >= threshold "
-        f"{out.get('own_ge_threshold', 0):.3f}, other >= 0.5 {out.get('other_ge_0.5', 0):.3f}, "
-        f"false alarms {out.get('false_alarm_rate', 0):.3f}"
-    )
+    if out.get("n"):
+        log(
+            f"view evaluation: {out['n']} object views, own >= threshold {out['own_ge_threshold']:.3f}, "
+            f"other >= 0.5 {out['other_ge_0.5']:.3f}, false alarms {out['false_alarm_rate']:.3f}"
+        )
     return out
 
 
