@@ -648,12 +648,14 @@ class _Run:
         if q.found and q.point is not None and self._was_rejected(q.point):  # the next match, if any
             best = next((c for c in self.candidates if c.score >= self.cfg.language.found_threshold), None)
             q = replace(q, found=best is not None, point=None if best is None else best.point)
+        took = f"query {q.latency_ms / 1000:.1f} s"
         if q.found and q.point is not None:
             self.message = (
-                f"found {self.goal.query!r} at {np.round(q.point, 2).tolist()} (score {q.score:.2f})"
+                f"found {self.goal.query!r} at {np.round(q.point, 2).tolist()} (score {q.score:.2f}, {took})"
             )
             self.emit()
             return np.asarray(q.point, float)
+        self.enter("localize", f"best match {q.score:.2f} < {self.cfg.language.found_threshold} ({took})")
         if final:
             raise self._not_found("in the map")
         return None

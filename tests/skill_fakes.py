@@ -196,6 +196,7 @@ class FakeQuery:
     point: np.ndarray | None
     score: float
     candidates: list[FakeCandidate] = field(default_factory=list)
+    latency_ms: float = 1.0
 
 
 @dataclass

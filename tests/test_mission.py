@@ -63,6 +63,8 @@ def test_absent_object_is_not_found_and_the_report_is_complete(tmp_path):
     assert json.loads((out / "result.json").read_text()) == summary
     assert summary["events"][-1][1:] == ["result", summary["message"]]  # the skill's steps, in the report
     assert "## Skill steps" in (out / "report.md").read_text()
+    took = [float(m.split("(query ")[1].split(" s)")[0]) for _, _, m in summary["events"] if "(query " in m]
+    assert took and all(0 <= t < 60 for t in took), summary["events"]  # each map query says how long it took
     grid = OccupancyGrid.load_nav2(out / "map.yaml")
     assert (grid.data == 100).sum() > 100 and (grid.data == 0).sum() > 1000  # the scan mapped the room
     assert (out / "map" / "gaussians.ply").is_file()

@@ -221,6 +221,29 @@ def test_background_training_while_keyframes_arrive(tmp_path):
     assert trainer.store.keyframes[3].steps > 0 and trainer.step_count > 4
 
 
+def test_paused_holds_the_background_loop_until_the_last_caller_leaves(tmp_path):
+    trainer = make_trainer(tmp_path, n_views=1, densify_from=10**6)
+    trainer.start()
+    try:
+        deadline = time.monotonic() + 20.0
+        while trainer.step_count < 2 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        with trainer.paused():
+            with trainer.paused():
+                time.sleep(0.5)  # a step already under way finishes (a few ms on this map)
+                held = trainer.step_count
+                time.sleep(0.5)
+                assert trainer.step_count == held
+            time.sleep(0.3)
+            assert trainer.step_count == held  # one caller still holds it
+        deadline = time.monotonic() + 20.0
+        while trainer.step_count == held and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert trainer.step_count > held
+    finally:
+        trainer.stop()
+
+
 # Persistence --------------------------------------------------------------------------------------
 def test_ply_round_trip_and_3dgs_header(tmp_path):
     trainer = make_trainer(tmp_path, n_views=1)

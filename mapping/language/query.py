@@ -42,7 +42,7 @@ _CHUNK = 8192  # Gaussians per chunk while building the cache (x S scales x D fl
 class QueryConfig:
     """Localization settings (robot-independent)."""
 
-    cache_scales: int = 6
+    cache_scales: int = 3  # the scale pick only; candidates are refined at every query scale
     rank: int = 64
     neighbours: int = 16
     candidate_radius_m: float = 0.3

@@ -13,11 +13,12 @@ threads call ``add_keyframe``/``update_keyframe_poses``; one lock serialises mod
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import time
 from collections import OrderedDict
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -226,6 +227,8 @@ class Trainer:
         self._co_trainers: list[tuple[Callable[[Trainer], object], int]] = []
         self.duty_cycle = 1.0  # share of wall time the background loop computes, in (0, 1]
         self.co_trainer_repeat = 1  # steps per co-trainer turn (raised while the splat has little new)
+        self._holds = 0  # paused() callers: the background loop takes no new step while > 0
+        self._holds_lock = threading.Lock()
 
     def add_co_trainer(self, fn: Callable[[Trainer], object], every: int) -> None:
         """Call ``fn(self)`` under the lock after every ``every``-th background step (language field)."""
@@ -431,10 +434,23 @@ class Trainer:
         self._thread = threading.Thread(target=self._run, name="splat-trainer", daemon=True)
         self._thread.start()
 
+    @contextlib.contextmanager
+    def paused(self) -> Iterator[None]:
+        """The background loop starts no new step (nor co-trainer turn) while inside; the step under
+        way finishes. For work on the critical path that needs the CPU (a map query while the robot
+        waits for its answer). Nests; training resumes when the last caller leaves."""
+        with self._holds_lock:
+            self._holds += 1
+        try:
+            yield
+        finally:
+            with self._holds_lock:
+                self._holds -= 1
+
     def _run(self) -> None:
         try:
             while not self._stop.is_set():
-                if len(self.model) == 0:
+                if len(self.model) == 0 or self._holds > 0:
                     self._stop.wait(0.01)
                     continue
                 t0 = time.perf_counter()
@@ -442,6 +458,8 @@ class Trainer:
                 for fn, every in self._co_trainers:
                     if self.step_count % every == 0:
                         for _ in range(max(1, self.co_trainer_repeat)):
+                            if self._holds > 0:
+                                break
                             with self.lock:  # released in between: keyframes may arrive
                                 fn(self)
                 busy = time.perf_counter() - t0
