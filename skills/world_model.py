@@ -151,7 +151,6 @@ class WorldModel:
             else None
         )
         self._evidence_lock = threading.Lock()
-        self.last_query_timing: dict[str, float] = {}  # s per part of the last query (see query())
         self._cond = threading.Condition()
         self._frames: dict[str, View] = {}
         self._frame_count = 0
@@ -405,27 +404,22 @@ class WorldModel:
         (:mod:`mapping.language.crop_evidence`, when ``settings.crop_evidence``).
 
         Training pauses meanwhile: the caller (a robot waiting for the answer) is the critical path,
-        and on a loaded CPU the cache rebuild took several times longer beside it. ``latency_ms`` is
-        this call's wall time; :attr:`last_query_timing` splits it (s): ``map`` (the cache over the
-        current Gaussians and field, rebuilt when stale), ``field`` (its query), ``evidence``."""
+        and on a loaded CPU the cache rebuild (the cost of a query on a changing map) took several
+        times longer beside it. ``latency_ms`` is this call's wall time, rebuild included."""
         t0 = time.perf_counter()
         with self.mapper.trainer.paused():
             lmap = self.language_map()
-            t1 = time.perf_counter()
             if lmap is None:
                 res = QueryResult(text, False, None, 0.0, 0.0, [], np.zeros(0, np.float32), 0.0)
             else:
                 res = lmap.query(text)
-            t2 = time.perf_counter()
             if self._evidence is not None:
                 with self._evidence_lock:  # indexing new keyframes and reading them, one query at a time
                     poses = index_keyframes(
                         self._evidence, self.language.pyramid, dict(self.mapper.trainer.store.keyframes)
                     )
                     res = with_crop_evidence(res, self._evidence, poses, self.cfg.language.found_threshold)
-        t3 = time.perf_counter()
-        self.last_query_timing = {"map": t1 - t0, "field": t2 - t1, "evidence": t3 - t2}
-        return replace(res, latency_ms=(t3 - t0) * 1000.0)
+        return replace(res, latency_ms=(time.perf_counter() - t0) * 1000.0)
 
     def heatmap(
         self, text: str, T_world_cam: np.ndarray, K: np.ndarray, width: int, height: int
