@@ -9,7 +9,9 @@ evaluation code (``legs mission --json``: distance_to_object_m, facing_error_deg
 skill. Each run also records ``closest_free_m`` (ground truth: the nearest collision-free base
 position to the object's box), and the totals count the missions whose band no base position
 reaches (``band_unreachable``: the dining napkin holder, mid-table between chairs, is 1.05 m away
-at best); those still count as failures. Slow: minutes per mission on a 2-core CPU, so it is a
+at best); those still count as failures. ``localization_error_m`` / ``_deg`` (ground truth too)
+show a mission whose map was corrupted (a dining run's estimate ended 2.6 m and 40 degrees off).
+Slow: minutes per mission on a 2-core CPU, so it is a
 script, not part of ``make test``:
 
     .venv/bin/python benchmarks/bench_missions.py --scene kitchen --n 10 --out /tmp/missions
@@ -131,7 +133,14 @@ def main(argv: list[str] | None = None) -> int:
                     "stderr": proc.stderr[-2000:],
                 }
             ok = judge(result, standoff)
-            keys = ("error_code", "distance_to_object_m", "facing_error_deg", "elapsed_s")
+            keys = (
+                "error_code",
+                "distance_to_object_m",
+                "facing_error_deg",
+                "elapsed_s",
+                "localization_error_m",
+                "localization_error_deg",
+            )
             wall_s = round(time.monotonic() - t0, 1)
             if name not in reach:
                 reach[name] = closest_free_m(scene_name, name)

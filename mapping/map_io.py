@@ -128,6 +128,7 @@ def _write_map(trainer: Trainer, folder: Path, extra_writers: Sequence[Callable[
     kf_dir = folder / "keyframes"
     kf_dir.mkdir()
     with trainer.lock:
+        trainer.sync()  # keyframes still in the inbox belong to the map
         write_ply(folder / "gaussians.ply", trainer.model)
         metadata = {
             "format_version": str(FORMAT_VERSION),

@@ -55,8 +55,9 @@ class MapperEvent:
 @dataclass
 class MapperStats:
     """Counts so far: captures given, tracker-accepted captures, backend keyframes, trainer keyframes,
-    Gaussians, training steps, loop closures, bundle adjustments, the tracker's lost / rejected reasons,
-    seconds spent in tracking, and the PSNR (dB) of the last training step (None before one)."""
+    Gaussians, training steps, loop closures (accepted, and rejected by the pose graph's gate), bundle
+    adjustments, the tracker's lost / rejected reasons, new segments and relocalizations, seconds spent
+    in tracking, and the PSNR (dB) of the last training step (None before one)."""
 
     frames: int = 0
     tracked: int = 0
@@ -65,7 +66,10 @@ class MapperStats:
     gaussians: int = 0
     training_steps: int = 0
     loop_closures: int = 0
+    rejected_loop_closures: int = 0
     bundle_adjustments: int = 0
+    segments: int = 0
+    relocalizations: int = 0
     lost: dict[str, int] = field(default_factory=dict)
     rejected: dict[str, int] = field(default_factory=dict)
     tracking_s: float = 0.0
@@ -268,7 +272,10 @@ class Mapper:
             gaussians=len(self.trainer.model),
             training_steps=self.trainer.step_count,
             loop_closures=len(self.backend.loop_closures),
+            rejected_loop_closures=self.backend.graph.rejected_loop_closures,
             bundle_adjustments=len(self.backend.ba_results),
+            segments=t.segments,
+            relocalizations=t.relocalizations,
             lost=dict(t.lost),
             rejected=dict(t.rejected),
             tracking_s=self._tracking_s,

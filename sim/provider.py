@@ -149,13 +149,21 @@ class SimSession:
         out[..., 1] = -s * dx + c * dy
         return out
 
-    def evaluate_goal(self, query: str, object_point: np.ndarray | None = None) -> dict:
-        """Where the robot stands relative to the object ``query`` names (ground truth), and how far
-        the robot's ``object_point`` (map frame) lies from that object's box.
+    def evaluate_goal(
+        self,
+        query: str,
+        object_point: np.ndarray | None = None,
+        final_pose: tuple[float, float, float] | None = None,
+    ) -> dict:
+        """Where the robot stands relative to the object ``query`` names (ground truth), how far the
+        robot's ``object_point`` (map frame) lies from that object's box, and how far the robot's own
+        estimate ``final_pose`` (x, y, yaw; map frame) is from its true pose (a corrupted map shows as
+        metres and tens of degrees here).
 
         Returns ``{"object", "gt_object_center", "distance_to_object_m", "facing_error_deg",
-        "object_point_error_m", "true_final_pose"}``; the object fields are None when the query names
-        no scene object.
+        "object_point_error_m", "true_final_pose", "localization_error_m", "localization_error_deg"}``;
+        the object fields are None when the query names no scene object, the localization ones
+        without ``final_pose``.
         """
         x, y, yaw = self.true_pose()
         out: dict = {
@@ -165,7 +173,15 @@ class SimSession:
             "facing_error_deg": None,
             "object_point_error_m": None,
             "true_final_pose": [x, y, yaw],
+            "localization_error_m": None,
+            "localization_error_deg": None,
         }
+        if final_pose is not None:
+            true_xy = self.world_to_map(np.array([x, y, 0.0]))[:2]
+            true_yaw = yaw - self._start_pose[2]
+            d_yaw = (float(final_pose[2]) - true_yaw + math.pi) % (2 * math.pi) - math.pi
+            out["localization_error_m"] = float(np.linalg.norm(np.asarray(final_pose[:2], float) - true_xy))
+            out["localization_error_deg"] = abs(math.degrees(d_yaw))
         name = match_object(self.scene, query)
         if name is None:
             return out

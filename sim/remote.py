@@ -189,8 +189,13 @@ class RemoteSimSession:
     def true_trajectory(self) -> np.ndarray:
         return self._call("true_trajectory")
 
-    def evaluate_goal(self, query: str, object_point: np.ndarray | None = None) -> dict:
-        return self._call("evaluate_goal", query, object_point)
+    def evaluate_goal(
+        self,
+        query: str,
+        object_point: np.ndarray | None = None,
+        final_pose: tuple[float, float, float] | None = None,
+    ) -> dict:
+        return self._call("evaluate_goal", query, object_point, final_pose)
 
     def map_to_world(self, xyz: np.ndarray) -> np.ndarray:
         return self._call("map_to_world", xyz)

@@ -183,7 +183,12 @@ class FindObjectSettings:
     verify_backoff_m: how much farther than the standoff the robot may back off to see an object
     that is below (or above) the front camera's view there at every torso height;
     verify_match_m: how close the 3D point under the front view's relevancy peak must be to the
-    re-queried object point for the peak to count as seeing it.
+    re-queried object point for the peak to count as seeing it; also how near a match must be to
+    one that close views did not confirm to count as that match.
+    reverify_margin: a match close views did not confirm is dropped, but approached once more when a
+    later query scores it at least this much above the re-query that dropped it (the views since
+    added evidence: a volleyball dropped at 0.549 against the 0.55 threshold scored 0.57-0.68 on the
+    next five queries while the search went on to NOT_FOUND); dropped a second time, it stays out.
     torso_link_resets: torso link faults (no valid reply in time) reset per run before one ends it.
     reface_deg: after an accepted verification the robot turns to face the re-queried point when its
     heading is more than this off.
@@ -219,6 +224,7 @@ class FindObjectSettings:
     reapproach_m: float = 0.3
     max_reapproaches: int = 2
     verify_match_m: float = 0.4
+    reverify_margin: float = 0.05
     torso_link_resets: int = 1
     verify_backoff_m: float = 2.0
     reface_deg: float = 10.0
@@ -260,7 +266,8 @@ def _follow_code(status: str) -> ErrorCode:
 @dataclass
 class Verification:
     """What the verify phase saw: the front view, the re-query's point, its projection (u, v) in the
-    front image (None when behind the camera), and the language heatmap (H, W) of that view."""
+    front image (None when behind the camera), the language heatmap (H, W) of that view and the
+    re-query's best score."""
 
     view: View
     point: np.ndarray | None
@@ -268,6 +275,17 @@ class Verification:
     heatmap: np.ndarray | None
     accepted: bool
     reason: str
+    score: float = 0.0
+
+
+@dataclass
+class _Rejection:
+    """A match (point (3,), map frame) that close views did not confirm: the best score of the re-query
+    that dropped it, and how many times that happened."""
+
+    point: np.ndarray
+    score: float
+    times: int = 1
 
 
 class FindObjectSkill:
@@ -352,7 +370,7 @@ class _Run:
         self.looked_at: list[np.ndarray] = []  # (x, y) of the candidates given a closer look
         self.scanned_from: list[np.ndarray] = []  # (x, y) of every scan
         self.candidates: list = []  # the last query's candidates (point (3,), score), best first
-        self.rejected: list[np.ndarray] = []  # found points (3,) that close views did not confirm
+        self.rejected: list[_Rejection] = []  # matches that close views did not confirm
         self.stops = 0  # exploration stops made
         self.torso_resets = 0  # torso link faults reset (_recover_torso)
         self.drive_failure = ""  # why the last exploring drive could not start
@@ -500,7 +518,7 @@ class _Run:
             if v.point is None and self.goal.explore_if_not_found:
                 # With the views from close by the map no longer finds it there: a match from afar
                 # that was something else. Search on (the exploration budget carries over).
-                self.rejected.append(np.asarray(point, float))
+                self._reject(point, v.score)
                 self.enter("scan", f"not confirmed from close by ({v.reason}): searching on")
                 point, reapproaches = self._explore(), 0
                 continue
@@ -644,38 +662,64 @@ class _Run:
         self.enter("localize", f"querying the map for {self.goal.query!r}")
         q = self.world.query(self.goal.query)
         self.best_score = q.score if self.best_score is None else max(self.best_score, q.score)
-        self.candidates = [c for c in q.candidates if not self._was_rejected(c.point)]
-        if q.found and q.point is not None and self._was_rejected(q.point):  # the next match, if any
-            best = next((c for c in self.candidates if c.score >= self.cfg.language.found_threshold), None)
-            q = replace(q, found=best is not None, point=None if best is None else best.point)
+        thr = self.cfg.language.found_threshold
+        self.candidates = [c for c in q.candidates if not self._was_rejected(c.point, c.score)]
         took = f"query {q.latency_ms / 1000:.1f} s"
+        dropped = q.found and q.point is not None and self._was_rejected(q.point, q.score)
+        if dropped:  # the next match, if any
+            best = next((c for c in self.candidates if c.score >= thr), None)
+            q = replace(q, found=best is not None, point=None if best is None else best.point)
+            q = q if best is None else replace(q, score=best.score)
         if q.found and q.point is not None:
             self.message = (
                 f"found {self.goal.query!r} at {np.round(q.point, 2).tolist()} (score {q.score:.2f}, {took})"
             )
             self.emit()
             return np.asarray(q.point, float)
-        self.enter("localize", f"best match {q.score:.2f} < {self.cfg.language.found_threshold} ({took})")
+        if dropped:
+            self.enter("localize", f"best match {q.score:.2f}: one close views did not confirm ({took})")
+        else:
+            self.enter("localize", f"best match {q.score:.2f} < {thr} ({took})")
         if final:
             raise self._not_found("in the map")
         return None
 
-    def _was_rejected(self, point: np.ndarray) -> bool:
-        """Is ``point`` (3,) within ``verify_match_m`` of a match that close views did not confirm?"""
+    def _was_rejected(self, point: np.ndarray, score: float) -> bool:
+        """Is a match at ``point`` (3,) scoring ``score`` one that close views did not confirm (within
+        ``verify_match_m`` of it), not worth another look (see ``reverify_margin``)?"""
         p = np.asarray(point, float)
-        return any(np.linalg.norm(p - r) <= self.s.verify_match_m for r in self.rejected)
+        return any(
+            np.linalg.norm(p - r.point) <= self.s.verify_match_m
+            and (r.times > 1 or score < r.score + self.s.reverify_margin)
+            for r in self.rejected
+        )
+
+    def _reject(self, point: np.ndarray, score: float) -> None:
+        """Record that close views did not confirm the match at ``point`` (3,) (re-query score ``score``)."""
+        p = np.asarray(point, float)
+        for r in self.rejected:
+            if np.linalg.norm(p - r.point) <= self.s.verify_match_m:
+                r.times, r.score = r.times + 1, max(r.score, score)
+                return
+        self.rejected.append(_Rejection(p, score))
 
     def _next_lookout(self, inflated: OccupancyGrid) -> tuple[np.ndarray, np.ndarray, float] | None:
         """(free cell (2,) ``lookout_m`` from it, candidate xy (2,), score) of the best candidate of the
         last query scoring at least ``lookout_score`` that no scan or tried stop has been within
         ``lookout_m`` + 0.5 m of, or of one scoring at least ``relook_score`` that has had one closer
-        look (then the cell lies ``relook_apart_m`` from every scan position); None if none.
+        look (then the cell lies ``relook_apart_m`` from every scan position); None if none. A scan
+        that close counts as the candidate's closer look (a white mug at 0.54 next to a scan position
+        was never looked at again while the search ran out of stops with 300 s left).
         inflated: the world model's inflated occupancy grid."""
         for c in self.candidates:
             if c.score < self.s.lookout_score:
                 break
             xy = np.asarray(c.point, float)[:2]
             looks = sum(float(np.linalg.norm(xy - p)) <= 0.5 for p in self.looked_at)
+            near_scan = float(self._gap(xy, include_robot=False)) <= self.s.lookout_m + 0.5
+            if looks == 0 and near_scan and c.score >= self.s.relook_score:
+                self.looked_at.append(xy)  # its look was that scan: the next is from another side
+                looks = 1
             if looks == 1 and c.score >= self.s.relook_score:
                 goal = nearest_free_ring(
                     inflated,
@@ -689,7 +733,7 @@ class _Run:
                     self.looked_at.append(xy)  # no other side to look from: counts as the second look
                     continue
                 return goal, xy, float(c.score)
-            if looks or float(self._gap(xy, include_robot=False)) <= self.s.lookout_m + 0.5:
+            if looks or near_scan:
                 continue
             goal = nearest_free_ring(inflated, xy, self.pose()[:2], self.s.lookout_m)
             if goal is None:
@@ -993,7 +1037,7 @@ class _Run:
         heatmap = self.world.heatmap(self.goal.query, view.T_world_cam, K, w, h)
         if not q.found or q.point is None:
             why = f"the re-query's score {q.score:.2f} is under the threshold"
-            return Verification(view, None, None, heatmap, False, why)
+            return Verification(view, None, None, heatmap, False, why, q.score)
         p = np.asarray(q.point, float)
         self.result_point = p
         tol = self.s.verify_depth_tolerance_m
@@ -1007,7 +1051,7 @@ class _Run:
                 and np.linalg.norm(seen - p) <= self.s.verify_match_m
             ):
                 ok, reason = True, f"the view's relevancy peak ({peak:.2f}) lies on the object ({reason})"
-        return Verification(view, p, pixel, heatmap, ok, reason)
+        return Verification(view, p, pixel, heatmap, ok, reason, q.score)
 
 
 # -- driving (shared with behaviors.NavigateTo) --------------------------------------------------

@@ -181,6 +181,7 @@ def execute_mission(
                 run_tree(root, timeout_s=timeout_s * attempts + 60.0)
         finally:  # a report (and the map) even when interrupted: nothing is lost
             summary = _summary(call.query, robot, time.monotonic() - t0)
+            summary["mapping"] = world.mapper.stats().to_dict()  # tracker and backend counters
             record = _record(summary, world, skill, robot, log)
             world.save(out / "map")
             world.close()
@@ -215,8 +216,16 @@ def _summary(query: str, robot: Any, elapsed_s: float) -> dict[str, Any]:
     evaluate = getattr(robot, "evaluate_goal", None)
     if evaluate is not None:
         point = None if summary["object_point"] is None else np.asarray(summary["object_point"], float)
-        ev = evaluate(query, point)
-        for key in ("distance_to_object_m", "facing_error_deg", "gt_object_center", "object_point_error_m"):
+        final = None if summary["final_pose"] is None else tuple(summary["final_pose"])
+        ev = evaluate(query, point, final)
+        for key in (
+            "distance_to_object_m",
+            "facing_error_deg",
+            "gt_object_center",
+            "object_point_error_m",
+            "localization_error_m",
+            "localization_error_deg",
+        ):
             summary[key] = ev[key]
         summary["true_final_pose"] = ev["true_final_pose"]
     diagnostics = getattr(robot, "device_diagnostics", None)

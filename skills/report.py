@@ -113,9 +113,18 @@ def write_report(rec: MissionRecord, out: Path | str) -> Path:
             f"- facing error: {_fmt(s.get('facing_error_deg'))} deg",
             f"- object centre: {_fmt(s.get('gt_object_center'))}",
         ]
+        if s.get("localization_error_m") is not None:
+            lines.append(
+                f"- the robot's final pose estimate is off by {_fmt(s.get('localization_error_m'))} m, "
+                f"{_fmt(s.get('localization_error_deg'))} deg"
+            )
     devices = s.get("device_diagnostics")
     if devices:
         lines += ["", "## Devices (emulator and link counters)", "", "```", json.dumps(devices, indent=1)]
+        lines += ["```"]
+    mapping = s.get("mapping")
+    if mapping:
+        lines += ["", "## Mapping (tracker and backend counters)", "", "```", json.dumps(mapping, indent=1)]
         lines += ["```"]
     phases = s.get("phases") or {}
     if phases:

@@ -236,6 +236,34 @@ def test_a_candidate_near_the_threshold_gets_a_second_look_from_another_side(
         assert math.dist(xy, OBJECT[:2]) == pytest.approx(ONE_TURN.lookout_m, abs=0.35)
 
 
+def test_a_candidate_near_the_threshold_next_to_a_scan_gets_a_look_from_another_side(cfg):
+    # The robot scans 1.4 m from the object: that scan was the candidate's closer look. Recognised only
+    # once seen from close by from two places 0.9 m apart: the first stop is the other side.
+    start = (1.0, 0.0, 0.0)
+    scans: list[tuple[float, float]] = [start[:2]]  # the first scan's turns are "scanning at torso ..."
+
+    def two_sides(w) -> bool:
+        near = [p for p in scans if math.dist(p, OBJECT[:2]) < 1.6]
+        return any(math.dist(p, q) >= 0.9 for p in near for q in near)
+
+    s = Setup(
+        cfg,
+        start=start,
+        visible=two_sides,
+        settings=replace(ONE_TURN, max_frontiers=3),
+        score_missing=0.5,
+        missing_candidate=True,
+    )
+    s.hooks.append(lambda p: scans.append(s.base.planar()[:2]) if p.message == "scanning" else None)
+    r = s.run(timeout_s=120.0)
+    assert r.error_code is ErrorCode.NONE, r.message
+    stops = [e.message for e in s.events if e.message.startswith("exploring")]
+    assert len(stops) == 1 and "closer look at a candidate (score 0.50)" in stops[0], stops
+    xy = [float(v) for v in re.findall(r"-?\d+\.\d+", stops[0])[-2:]]
+    assert math.dist(xy, start[:2]) >= ONE_TURN.relook_apart_m - 0.05
+    assert math.dist(xy, OBJECT[:2]) == pytest.approx(ONE_TURN.lookout_m, abs=0.35)
+
+
 def test_an_exploration_stop_queries_once_the_scans_crops_are_embedded(cfg):
     # At the stop (a closer look at a candidate) the object is recognised only once the crop pyramids
     # of the stop's scan are embedded, a few seconds after the scan turn began.
@@ -548,6 +576,51 @@ def test_a_match_not_confirmed_from_close_by_is_dropped_and_the_search_goes_on(c
     state["near_decoy"] = False
     r = s.run(explore_if_not_found=False, timeout_s=120.0)
     assert r.error_code is ErrorCode.VERIFICATION_FAILED, r.message
+
+
+@pytest.mark.parametrize(
+    ("later", "second_close", "code"),
+    [
+        (0.62, None, ErrorCode.NONE),  # 0.10 above the dropping re-query: looked at again, confirmed
+        (0.56, None, ErrorCode.NOT_FOUND),  # within reverify_margin of it: stays dropped
+        (0.62, 0.50, ErrorCode.NOT_FOUND),  # dropped a second time: stays out, however high it scores
+    ],
+)
+def test_a_dropped_match_is_looked_at_again_once_when_later_views_lift_its_score(
+    cfg, later, second_close, code
+):
+    # The real object, found from afar at 0.60; from close by the re-query scores 0.52 (a hair under
+    # the threshold on a real map) and the match is dropped; the views of the search raise it again.
+    s = Setup(cfg, score_found=0.6, settings=replace(ONE_TURN, max_frontiers=2))
+    state = {"close_looks": 0, "dropped": False, "away": True}
+    close_scores = [0.52, second_close]
+
+    def close_look(pose):  # on each arrival near the object (after having been away from it)
+        d = math.dist(pose[:2], OBJECT[:2])
+        state["away"] |= d > 1.5
+        if d < 1.2 and state["away"] and not state["dropped"] and state["close_looks"] < 2:
+            score = close_scores[state["close_looks"]]
+            state["close_looks"] += 1
+            state["away"] = False
+            if score is not None:
+                s.world.score_found, state["dropped"] = score, True
+
+    def raise_score(p: Progress) -> None:
+        if state["dropped"] and "searching on" in p.message:
+            s.world.score_found, state["dropped"] = (later if state["close_looks"] == 1 else 0.9), False
+
+    s.world.on_pose = close_look
+    s.hooks.append(raise_score)
+    r = s.run(timeout_s=120.0)
+    assert r.error_code is code, r.message
+    dropped = [m for _, _, m in r.events if m.startswith("not confirmed from close by")]
+    assert len(dropped) == (1 if second_close is None else 2), r.events
+    if code is ErrorCode.NONE:
+        assert r.verified and np.linalg.norm(np.asarray(r.object_point) - OBJECT) < 0.05
+    else:
+        assert "not confirmed from close by" in r.message, r.message
+        assert any("one close views did not confirm" in m for _, _, m in r.events), r.events
+    check_stopped(s.base)
 
 
 @pytest.mark.parametrize("max_reapproaches", [2, 1])

@@ -56,7 +56,11 @@ def test_absent_object_is_not_found_and_the_report_is_complete(tmp_path):
     assert summary["distance_to_object_m"] is None  # the kitchen has no volleyball to measure against
     assert "scan" in summary["phases"] and summary["elapsed_s"] > 0
     assert summary["device_diagnostics"]["torso_link"]["requests"] > 0  # the devices' counters, reported
-    assert "## Devices" in (out / "report.md").read_text()
+    assert summary["mapping"]["keyframes"] > 0 and "segments" in summary["mapping"]
+    # the estimate against the truth (evaluation only): scanning and exploring keep the map sound
+    assert summary["localization_error_m"] < 0.3 and summary["localization_error_deg"] < 5.0, summary
+    report = (out / "report.md").read_text()
+    assert "## Devices" in report and "## Mapping" in report and "estimate is off by" in report
     assert "scan" in proc.stderr and "gaussians" in proc.stderr  # progress was shown
     for name in ("report.md", "result.json", "occupancy.png", "final_view.png", "map.yaml", "map.pgm"):
         assert (out / name).is_file(), name

@@ -47,6 +47,13 @@ def test_session_exposes_hardware_and_measures_the_goal(robot_cfg, separate_proc
         ev = robot.evaluate_goal("kettle")
         x, y, _ = ev["true_final_pose"]
         assert (x, y) == pytest.approx((2.0, 2.0), abs=0.02)
+        assert ev["localization_error_m"] is None  # no estimate given
+        # The robot's own estimate (map frame = its start pose) against the truth.
+        good = robot.evaluate_goal("kettle", final_pose=(0.0, 0.0, 0.0))
+        assert good["localization_error_m"] < 0.02 and good["localization_error_deg"] < 1.0
+        bad = robot.evaluate_goal("kettle", final_pose=(1.0, 1.0, math.radians(-40.0)))
+        assert bad["localization_error_m"] == pytest.approx(math.sqrt(2), abs=0.02)
+        assert bad["localization_error_deg"] == pytest.approx(40.0, abs=1.0)
         assert ev["object"] == "kettle" and ev["distance_to_object_m"] > 0.5
         assert 0.0 <= ev["facing_error_deg"] <= 180.0
         assert robot.evaluate_goal("volleyball")["distance_to_object_m"] is None

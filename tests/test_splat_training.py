@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
@@ -211,7 +212,9 @@ def test_background_training_while_keyframes_arrive(tmp_path):
             trainer.add_keyframe(rgb, depth, K, T)
             trainer.update_keyframe_poses({0: wall_view(*POSES[0])[2]})
         deadline = time.monotonic() + 20.0
-        while trainer.store.keyframes[3].steps == 0 and time.monotonic() < deadline:
+        while (3 not in trainer.store.keyframes or trainer.store.keyframes[3].steps == 0) and (
+            time.monotonic() < deadline
+        ):
             time.sleep(0.05)
         assert trainer.running
     finally:
@@ -219,6 +222,42 @@ def test_background_training_while_keyframes_arrive(tmp_path):
     assert not trainer.running
     assert len(trainer.store) == 4 and len(trainer.model) == 800
     assert trainer.store.keyframes[3].steps > 0 and trainer.step_count > 4
+
+
+def test_keyframes_and_poses_never_wait_for_a_training_step(tmp_path):
+    # A step holds the lock for seconds on a big map; the capture thread must not wait for it.
+    trainer = make_trainer(tmp_path, n_views=1)
+    n0 = len(trainer.model)
+    held, release = threading.Event(), threading.Event()
+
+    def long_step() -> None:
+        with trainer.lock:
+            held.set()
+            release.wait(10.0)
+
+    t = threading.Thread(target=long_step)
+    t.start()
+    try:
+        held.wait(5.0)
+        rgb, depth, T = wall_view(*POSES[1])
+        t0 = time.monotonic()
+        kf_id = trainer.add_keyframe(rgb, depth, K, T)
+        moved = T.copy()
+        moved[0, 3] += 0.05
+        trainer.update_keyframe_poses({kf_id: moved})  # a keyframe still in the inbox is known
+        with pytest.raises(KeyError, match="99"):
+            trainer.update_keyframe_poses({99: moved})
+        assert time.monotonic() - t0 < 1.0
+        assert kf_id == 1 and kf_id not in trainer.store.keyframes and len(trainer.model) == n0
+    finally:
+        release.set()
+        t.join()
+    trainer.sync()  # (or the next step, or stop()) applies the inbox in order
+    assert np.array_equal(trainer.store.keyframes[kf_id].T_world_cam, moved)
+    assert len(trainer.model) == n0 + 200  # seeded from it
+    # With the lock free, a keyframe is registered and seeded before add_keyframe returns.
+    kf2 = trainer.add_keyframe(*wall_view(*POSES[2])[:2], K, wall_view(*POSES[2])[2])
+    assert kf2 in trainer.store.keyframes and len(trainer.model) == n0 + 400
 
 
 def test_paused_holds_the_background_loop_until_the_last_caller_leaves(tmp_path):

@@ -9,6 +9,12 @@ recent and rarely trained ones, and minimises (1 - l) L1 + l D-SSIM + w_d |depth
 view-space gradient are cloned (small) or split (large), and transparent or huge ones are pruned;
 the count never exceeds ``max_gaussians``. ``start()`` trains on a background thread while other
 threads call ``add_keyframe``/``update_keyframe_poses``; one lock serialises model changes.
+
+Neither call waits for a training step: when the lock is busy (a step takes seconds at 300k Gaussians
+on a CPU), the keyframe (already on disk, its id assigned) or the poses wait in an inbox that the
+next step, :meth:`Trainer.sync` or :meth:`Trainer.stop` applies first. (The online mapper calls
+both from its capture thread: waiting there for steps held the robot's captures to about 1 Hz while
+it drove, so consecutive frames lay 0.4 m and tens of degrees apart.)
 """
 
 from __future__ import annotations
@@ -229,6 +235,11 @@ class Trainer:
         self.co_trainer_repeat = 1  # steps per co-trainer turn (raised while the splat has little new)
         self._holds = 0  # paused() callers: the background loop takes no new step while > 0
         self._holds_lock = threading.Lock()
+        # Keyframes (with their downscaled images, for seeding) and poses that arrived while the lock
+        # was busy, applied in arrival order under the lock (_apply_inbox).
+        self._inbox_lock = threading.Lock()
+        self._inbox_keyframes: list[tuple[Keyframe, np.ndarray, np.ndarray]] = []
+        self._inbox_poses: dict[int, np.ndarray] = {}
 
     def add_co_trainer(self, fn: Callable[[Trainer], object], every: int) -> None:
         """Call ``fn(self)`` under the lock after every ``every``-th background step (language field)."""
@@ -238,7 +249,8 @@ class Trainer:
 
     # Keyframes ---------------------------------------------------------------------------------
     def add_keyframe(self, rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray) -> int:
-        """Store a posed RGB-D keyframe and seed Gaussians from it; returns its id.
+        """Store a posed RGB-D keyframe and seed Gaussians from it; returns its id. Registered and
+        seeded before returning when the lock is free, else by the next step (see the module docstring).
 
         rgb (H, W, 3) uint8 RGB, depth (H, W) float32 metres (0 = invalid), K (3, 3), T_world_cam (4, 4)
         at native resolution; images are downscaled by ``config.image_downscale`` for training.
@@ -252,14 +264,41 @@ class Trainer:
         rgb, depth, K = downscale_frame(
             rgb, depth.astype(np.float32), np.asarray(K, float), self.config.image_downscale
         )
-        with self.lock:
+        with self._inbox_lock:
             kf_id = self.next_id
             self.next_id += 1
         kf = self.store.write(kf_id, rgb, depth, K, np.asarray(T_world_cam, float))  # disk I/O unlocked
-        with self.lock:
-            self.store.register(kf)
-            self._seed(kf, rgb, depth)
+        with self._inbox_lock:
+            self._inbox_keyframes.append((kf, rgb, depth))
+        self._try_apply_inbox()
         return kf_id
+
+    def _try_apply_inbox(self) -> None:
+        """Apply the inbox now if the lock is free; otherwise the lock's holder or the next step will."""
+        if self.lock.acquire(blocking=False):
+            try:
+                self._apply_inbox()
+            finally:
+                self.lock.release()
+
+    def _apply_inbox(self) -> None:
+        """Register and seed the keyframes that waited, then set the poses that waited (caller holds
+        the lock)."""
+        with self._inbox_lock:  # registered at once: update_keyframe_poses must always know them
+            keyframes, self._inbox_keyframes = self._inbox_keyframes, []
+            poses, self._inbox_poses = self._inbox_poses, {}
+            for kf, _, _ in keyframes:
+                self.store.register(kf)
+        for kf, rgb, depth in keyframes:
+            self._seed(kf, rgb, depth)
+        for kf_id, T in poses.items():
+            self.store.keyframes[kf_id].T_world_cam = T
+
+    def sync(self) -> None:
+        """Apply what waits in the inbox now (before reading the keyframes for a save or an evaluation:
+        every id :meth:`add_keyframe` returned is then in ``store``)."""
+        with self.lock:
+            self._apply_inbox()
 
     def _seed(self, kf: Keyframe, rgb: np.ndarray, depth: np.ndarray) -> int:
         room = self.config.max_gaussians - len(self.model)
@@ -283,17 +322,19 @@ class Trainer:
         return len(seeds.points)
 
     def update_keyframe_poses(self, poses: dict[int, np.ndarray]) -> None:
-        """Replace keyframe poses (camera-to-world 4x4), e.g. after bundle adjustment; all or none."""
+        """Replace keyframe poses (camera-to-world 4x4), e.g. after bundle adjustment; all or none.
+        Applied at once when the lock is free, else by the next step (see the module docstring)."""
         new = {kf_id: np.asarray(T, dtype=np.float64) for kf_id, T in poses.items()}
         bad = sorted(kf_id for kf_id, T in new.items() if T.shape != (4, 4))
         if bad:
             raise ValueError(f"update_keyframe_poses: poses of keyframes {bad} are not 4x4")
-        with self.lock:
-            unknown = sorted(set(new) - set(self.store.keyframes))
+        with self._inbox_lock:
+            known = set(self.store.keyframes) | {kf.id for kf, _, _ in self._inbox_keyframes}
+            unknown = sorted(set(new) - known)
             if unknown:
                 raise KeyError(f"update_keyframe_poses: unknown keyframe ids {unknown}")
-            for kf_id, T in new.items():
-                self.store.keyframes[kf_id].T_world_cam = T
+            self._inbox_poses.update(new)
+        self._try_apply_inbox()
 
     def sample_keyframe(self) -> int:
         """Draw a keyframe id: weight (1 + boost * exp(-age / window)) / sqrt(1 + steps trained)."""
@@ -318,6 +359,7 @@ class Trainer:
     def step(self) -> StepResult:
         """One optimisation step on a sampled keyframe (densify/prune when the schedule says so)."""
         with self.lock:
+            self._apply_inbox()
             if len(self.model) == 0:
                 raise RuntimeError("the map has no Gaussians; add a keyframe with valid depth first")
             kf = self.store.keyframes[self.sample_keyframe()]
@@ -450,6 +492,8 @@ class Trainer:
     def _run(self) -> None:
         try:
             while not self._stop.is_set():
+                if self._inbox_keyframes or self._inbox_poses:  # what arrived during the last turn
+                    self.sync()
                 if len(self.model) == 0 or self._holds > 0:
                     self._stop.wait(0.01)
                     continue
@@ -460,11 +504,10 @@ class Trainer:
                         for _ in range(max(1, self.co_trainer_repeat)):
                             if self._holds > 0:
                                 break
-                            with self.lock:  # released in between: keyframes may arrive
+                            with self.lock:
                                 fn(self)
                 busy = time.perf_counter() - t0
-                # Idle so that computing takes at most duty_cycle of the wall time (and always a little,
-                # to let add_keyframe/update_keyframe_poses take the lock).
+                # Idle so that computing takes at most duty_cycle of the wall time.
                 self._stop.wait(max(0.001, busy * (1.0 - self.duty_cycle) / self.duty_cycle))
         except BaseException as exc:  # surfaced by stop(); a dead trainer must not fail silently
             self._error = exc
@@ -478,6 +521,7 @@ class Trainer:
         self._thread = None
         if self._error is not None:
             raise RuntimeError("background training failed") from self._error
+        self.sync()
 
     @property
     def running(self) -> bool:
