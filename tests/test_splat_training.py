@@ -271,6 +271,13 @@ def test_paused_holds_the_background_loop_until_the_last_caller_leaves(tmp_path)
             with trainer.paused():
                 time.sleep(0.5)  # a step already under way finishes (a few ms on this map)
                 held = trainer.step_count
+                # a keyframe arriving meanwhile is registered and seeded at once (the lock is free)
+                n0 = len(trainer.model)
+                kf_id = trainer.add_keyframe(*wall_view(*POSES[1])[:2], K, wall_view(*POSES[1])[2])
+                deadline = time.monotonic() + 5.0
+                while len(trainer.model) < n0 + 200 and time.monotonic() < deadline:
+                    time.sleep(0.01)
+                assert kf_id in trainer.store.keyframes and len(trainer.model) == n0 + 200
                 time.sleep(0.5)
                 assert trainer.step_count == held
             time.sleep(0.3)

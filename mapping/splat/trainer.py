@@ -12,9 +12,10 @@ threads call ``add_keyframe``/``update_keyframe_poses``; one lock serialises mod
 
 Neither call waits for a training step: when the lock is busy (a step takes seconds at 300k Gaussians
 on a CPU), the keyframe (already on disk, its id assigned) or the poses wait in an inbox that the
-next step, :meth:`Trainer.sync` or :meth:`Trainer.stop` applies first. (The online mapper calls
-both from its capture thread: waiting there for steps held the robot's captures to about 1 Hz while
-it drove, so consecutive frames lay 0.4 m and tens of degrees apart.)
+background loop applies before its next step (within 10 ms while paused), or :meth:`Trainer.sync`
+/ :meth:`Trainer.stop`; when the lock is free they are applied at once, on the caller's thread. (The
+online mapper calls both from its capture thread: waiting there for steps held the robot's captures
+to about 1 Hz while it drove, so consecutive frames lay 0.4 m and tens of degrees apart.)
 """
 
 from __future__ import annotations
@@ -274,7 +275,11 @@ class Trainer:
         return kf_id
 
     def _try_apply_inbox(self) -> None:
-        """Apply the inbox now if the lock is free; otherwise the lock's holder or the next step will."""
+        """Apply the inbox now if the lock is free; otherwise the lock's holder or the next step will.
+        Seeding (a render of the map) stays on the caller's thread when it can: that is the online
+        mapper's back-pressure (with all seeding moved to the training thread, a dining mission
+        integrated 2x the captures and keyframes, its crop-pyramid queue grew to 104 keyframes and
+        its queries took 17 s)."""
         if self.lock.acquire(blocking=False):
             try:
                 self._apply_inbox()
