@@ -266,8 +266,8 @@ def _follow_code(status: str) -> ErrorCode:
 @dataclass
 class Verification:
     """What the verify phase saw: the front view, the re-query's point, its projection (u, v) in the
-    front image (None when behind the camera), the language heatmap (H, W) of that view and the
-    re-query's best score."""
+    front image (None when behind the camera), the language heatmap (H, W) of that view, the
+    re-query's best score, and whether something nearer hid the point in the front depth image."""
 
     view: View
     point: np.ndarray | None
@@ -276,6 +276,7 @@ class Verification:
     accepted: bool
     reason: str
     score: float = 0.0
+    occluded: bool = False
 
 
 @dataclass
@@ -497,6 +498,8 @@ class _Run:
             v = self._verify_from_farther(point)
             if v is None:
                 v = self._verify(point)
+            if not v.accepted and v.occluded:
+                v = self._look_over(v.point if v.point is not None else point, v)
             self.skill.last_verification = v
             moved_m = 0.0 if v.point is None else float(np.linalg.norm(v.point - point))
             # Accepted where the standoff was planned for (the object is in view from here, but from
@@ -1018,11 +1021,29 @@ class _Run:
                     return d, look
         return None
 
-    def _verify(self, point: np.ndarray) -> Verification:
+    def _look_over(self, point: np.ndarray, hidden: Verification) -> Verification:
+        """The object at ``point`` (3,) was hidden behind something nearer (a chair back in front of a
+        volleyball on its seat: a mission stood 0.60 m from the ball, facing it, and failed): look
+        again from the highest torso height that keeps it in the front view, when that is higher
+        than the one ``hidden`` looked from; else ``hidden`` stands."""
+        cam, pose = self.skill.camera, self.pose()
+        t = self.cfg.torso
+        for h in np.linspace(t.max_height_m, t.min_height_m, self.s.verify_torso_candidates):
+            if h <= hidden.view.torso_height + 0.05:
+                break
+            if in_front_view(self.cfg, cam, pose, point, float(h)):
+                self.enter("verify", f"{hidden.reason}: looking over it from torso height {h:.2f} m")
+                return self._verify(point, torso_height=float(h))
+        return hidden
+
+    def _verify(self, point: np.ndarray, torso_height: float | None = None) -> Verification:
+        """Query again from here and check the object in the front view, with the torso at
+        ``torso_height`` (default: the height that puts ``point`` (3,) nearest the image centre)."""
         pose = self.pose()
-        self._move_torso(
-            best_torso_height(self.cfg, self.skill.camera, pose, point, self.s.verify_torso_candidates)
-        )
+        if torso_height is None:
+            n = self.s.verify_torso_candidates
+            torso_height = best_torso_height(self.cfg, self.skill.camera, pose, point, n)
+        self._move_torso(torso_height)
         if not self.world.wait_for_frames(self.s.verify_frames, timeout_s=min(10.0, self.remaining_s())):
             self.check()
             raise _Stop(ErrorCode.HARDWARE_FAULT, "no fresh camera frames for verification")
@@ -1041,7 +1062,7 @@ class _Run:
         p = np.asarray(q.point, float)
         self.result_point = p
         tol = self.s.verify_depth_tolerance_m
-        ok, pixel, reason = point_in_view(p, view.T_world_cam, K, view.frame.depth, tol)
+        ok, pixel, reason, occluded = point_in_view(p, view.T_world_cam, K, view.frame.depth, tol)
         if not ok:  # e.g. a low object whose 3D peak lies below the view while its top is seen
             seen = heatmap_peak_point(heatmap, view.frame.depth, K, view.T_world_cam)
             peak = float(heatmap.max()) if heatmap.size else 0.0
@@ -1051,7 +1072,7 @@ class _Run:
                 and np.linalg.norm(seen - p) <= self.s.verify_match_m
             ):
                 ok, reason = True, f"the view's relevancy peak ({peak:.2f}) lies on the object ({reason})"
-        return Verification(view, p, pixel, heatmap, ok, reason, q.score)
+        return Verification(view, p, pixel, heatmap, ok, reason, q.score, occluded and not ok)
 
 
 # -- driving (shared with behaviors.NavigateTo) --------------------------------------------------
@@ -1316,25 +1337,26 @@ def project(point: np.ndarray, T_world_cam: np.ndarray, K: np.ndarray) -> tuple[
 
 def point_in_view(
     point: np.ndarray, T_world_cam: np.ndarray, K: np.ndarray, depth: np.ndarray, tolerance_m: float
-) -> tuple[bool, tuple[float, float] | None, str]:
+) -> tuple[bool, tuple[float, float] | None, str, bool]:
     """Is map point (3,) inside the image of a camera at T_world_cam with intrinsics K and not hidden?
 
     depth: (H, W) float32 metres of that camera (0 = invalid). The point counts as occluded when the
     median valid depth in a 5x5 window at its pixel is more than ``tolerance_m`` nearer than the
-    point. Returns (accepted, (u, v) or None, reason in words).
+    point. Returns (accepted, (u, v) or None, reason in words, occluded).
     """
     u, v, z = project(point, T_world_cam, K)
     if not z > 0:
-        return False, None, "the object is behind the front camera"
+        return False, None, "the object is behind the front camera", False
     h, w = depth.shape
     if not (-0.5 <= u < w - 0.5 and -0.5 <= v < h - 0.5):
-        return False, (u, v), f"the object projects outside the front image at ({u:.0f}, {v:.0f})"
+        return False, (u, v), f"the object projects outside the front image at ({u:.0f}, {v:.0f})", False
     r, c = min(int(round(v)), h - 1), min(int(round(u)), w - 1)
     win = depth[max(0, r - 2) : r + 3, max(0, c - 2) : c + 3]
     valid = win[np.isfinite(win) & (win > 0)]
     if len(valid) and float(np.median(valid)) < z - tolerance_m:
-        return False, (u, v), f"the object is occluded (depth {float(np.median(valid)):.2f} m < {z:.2f} m)"
-    return True, (u, v), f"the object is in view at ({u:.0f}, {v:.0f}), {z:.2f} m away"
+        why = f"the object is occluded (depth {float(np.median(valid)):.2f} m < {z:.2f} m)"
+        return False, (u, v), why, True
+    return True, (u, v), f"the object is in view at ({u:.0f}, {v:.0f}), {z:.2f} m away", False
 
 
 def heatmap_peak_point(

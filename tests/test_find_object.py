@@ -664,6 +664,31 @@ def test_verification_fails_when_the_view_is_occluded(cfg):
     assert r.error_code is ErrorCode.VERIFICATION_FAILED, r.message
     assert not r.verified and "occluded" in r.message
     assert s.skill.last_verification is not None and not s.skill.last_verification.accepted
+    assert any("looking over it" in m for _, _, m in r.events), r.events  # it tried from higher up
+
+
+def test_an_occluded_object_is_looked_at_again_from_higher_up(cfg):
+    # Hidden behind something nearer (a chair back before a ball on its seat) unless the cameras
+    # look from near the top of the torso's range.
+    s = Setup(cfg, start=NEAR)
+    top = cfg.torso.max_height_m
+
+    def depth_by_height() -> float:
+        return 8.0 if s.torso.height() >= top - 0.1 else 0.3
+
+    class OverTheTop(FakeWorldModel):
+        def latest_view(self, camera):  # noqa: ANN001, ANN202
+            v = super().latest_view(camera)
+            v.frame.depth[:] = depth_by_height()
+            return v
+
+    s.world = OverTheTop(cfg, s.base, s.torso, s.room, object_point=OBJECT)
+    s.skill = FindObjectSkill(cfg, s.base, s.torso, FakeRig(cfg), s.world, SETTINGS)
+    r = s.run()
+    assert r.error_code is ErrorCode.NONE and r.verified, r.message
+    over = [m for _, _, m in r.events if "looking over it" in m]
+    assert len(over) == 1 and "occluded" in over[0], r.events
+    assert s.torso.height() >= top - 0.1  # verified from up there
 
 
 def test_verification_fails_when_the_requery_does_not_find_it(cfg):
@@ -725,13 +750,13 @@ def test_point_in_view_accepts_rejects_and_detects_occlusion():
     K = np.array([[100.0, 0, 50], [0, 100.0, 40], [0, 0, 1]])
     T = np.eye(4)  # camera at the origin looking along +z
     depth = np.full((80, 100), 5.0, np.float32)
-    ok, px, _ = point_in_view(np.array([0.0, 0.0, 2.0]), T, K, depth, 0.2)
-    assert ok and px == pytest.approx((50.0, 40.0))
+    ok, px, _, hidden = point_in_view(np.array([0.0, 0.0, 2.0]), T, K, depth, 0.2)
+    assert ok and not hidden and px == pytest.approx((50.0, 40.0))
     assert not point_in_view(np.array([0.0, 0.0, -2.0]), T, K, depth, 0.2)[0]  # behind
     assert not point_in_view(np.array([5.0, 0.0, 2.0]), T, K, depth, 0.2)[0]  # off to the side
     near = np.full((80, 100), 1.0, np.float32)
-    ok, _, why = point_in_view(np.array([0.0, 0.0, 2.0]), T, K, near, 0.2)
-    assert not ok and "occluded" in why
+    ok, _, why, hidden = point_in_view(np.array([0.0, 0.0, 2.0]), T, K, near, 0.2)
+    assert not ok and hidden and "occluded" in why
     invalid = np.zeros((80, 100), np.float32)  # no depth: nothing says it is hidden
     assert point_in_view(np.array([0.0, 0.0, 2.0]), T, K, invalid, 0.2)[0]
 
