@@ -671,8 +671,10 @@ class _Run:
         dropped = q.found and q.point is not None and self._was_rejected(q.point, q.score)
         if dropped:  # the next match, if any
             best = next((c for c in self.candidates if c.score >= thr), None)
-            q = replace(q, found=best is not None, point=None if best is None else best.point)
-            q = q if best is None else replace(q, score=best.score)
+            if best is None:
+                q = replace(q, found=False, point=None)
+            else:
+                q = replace(q, found=True, point=best.point, score=best.score)
         if q.found and q.point is not None:
             self.message = (
                 f"found {self.goal.query!r} at {np.round(q.point, 2).tolist()} (score {q.score:.2f}, {took})"
