@@ -713,8 +713,8 @@ class _Run:
         last query scoring at least ``lookout_score`` that no scan or tried stop has been within
         ``lookout_m`` + 0.5 m of, or of one scoring at least ``relook_score`` that has had one closer
         look (then the cell lies ``relook_apart_m`` from every scan position); None if none. A scan
-        that close counts as the candidate's closer look (a white mug at 0.54 next to a scan position
-        was never looked at again while the search ran out of stops with 300 s left).
+        that close counts as the candidate's closer look, so a near-threshold candidate beside a scan
+        position still gets its look from another side (before, it got none at all).
         inflated: the world model's inflated occupancy grid."""
         for c in self.candidates:
             if c.score < self.s.lookout_score:
