@@ -73,9 +73,14 @@ def standoff_goal(
     object_xyz: np.ndarray,
     robot_xy: np.ndarray,
     nav_cfg: Navigation,
+    *,
+    avoid_bearing: float | None = None,
+    avoid_sep_rad: float = math.radians(60.0),
 ) -> tuple[float, float, float] | None:
     """Best standoff pose (x, y, yaw) for the object at ``object_xyz`` (3,) map frame, for a robot at
-    ``robot_xy`` (2,); None when no candidate is free with a line of sight."""
+    ``robot_xy`` (2,); None when no candidate is free with a line of sight. ``avoid_bearing``: the
+    direction (rad, map frame) from the object to a side it was hidden from; candidates within
+    ``avoid_sep_rad`` of it are left out (look from another side)."""
     obj = np.asarray(object_xyz, float).reshape(-1)[:2]
     robot = np.asarray(robot_xy, float).reshape(2)
     if not (np.isfinite(obj).all() and np.isfinite(robot).all()):
@@ -87,6 +92,10 @@ def standoff_goal(
     farther = np.arange(hi + step, hi + nav_cfg.standoff_extra_m + 1e-9, step)
     for radii in (np.linspace(lo, hi, _N_RADII), farther):
         cand = standoff_candidates(obj, radii)
+        if avoid_bearing is not None:
+            bearing = np.arctan2(cand[:, 1] - obj[1], cand[:, 0] - obj[0])
+            off = np.abs(np.remainder(bearing - avoid_bearing + math.pi, 2 * math.pi) - math.pi)
+            cand = cand[off > avoid_sep_rad]
         cand = cand[inflated.values_at(cand[:, :2]) == FREE]
         cand = cand[line_of_sight(raw, cand[:, :2], obj)]
         if len(cand):

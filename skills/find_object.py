@@ -20,7 +20,8 @@ Phases (each reported through :class:`Progress` events)::
   against the live grid, and a path blocked by newly mapped obstacles is replanned.
 - **verify**: raise the torso so the object sits nearest the front camera's optical axis, wait for
   fresh frames, query again and accept when the relevancy peak projects into the front camera's view
-  without being occluded in its depth image (the language heatmap of that view is kept for reports).
+  without being occluded in its depth image (the language heatmap of that view is kept for reports);
+  an occluded object gets a look from higher up, then one from another side.
 
 The robot moves only through :class:`~hardware.interfaces.Base` and :class:`~hardware.interfaces.Torso`;
 every return path leaves the base stopped. ``cancel()`` may be called from any thread.
@@ -189,6 +190,8 @@ class FindObjectSettings:
     later query scores it at least this much above the re-query that dropped it (the views since
     added evidence: a volleyball dropped at 0.549 against the 0.55 threshold scored 0.57-0.68 on the
     next five queries while the search went on to NOT_FOUND); dropped a second time, it stays out.
+    other_side_deg: an object still hidden in the front view after looking over from higher up is
+    looked at once more from a standoff at least this far around it from the first one.
     torso_link_resets: torso link faults (no valid reply in time) reset per run before one ends it.
     reface_deg: after an accepted verification the robot turns to face the re-queried point when its
     heading is more than this off.
@@ -225,6 +228,7 @@ class FindObjectSettings:
     max_reapproaches: int = 2
     verify_match_m: float = 0.4
     reverify_margin: float = 0.05
+    other_side_deg: float = 60.0
     torso_link_resets: int = 1
     verify_backoff_m: float = 2.0
     reface_deg: float = 10.0
@@ -500,6 +504,8 @@ class _Run:
                 v = self._verify(point)
             if not v.accepted and v.occluded:
                 v = self._look_over(v.point if v.point is not None else point, v)
+            if not v.accepted and v.occluded:
+                v = self._look_from_another_side(v.point if v.point is not None else point, v)
             self.skill.last_verification = v
             moved_m = 0.0 if v.point is None else float(np.linalg.norm(v.point - point))
             # Accepted where the standoff was planned for (the object is in view from here, but from
@@ -1038,6 +1044,30 @@ class _Run:
                 return self._verify(point, torso_height=float(h))
         return hidden
 
+    def _look_from_another_side(self, point: np.ndarray, hidden: Verification) -> Verification:
+        """The object at ``point`` (3,) is still hidden from here at every torso height (a volleyball on
+        a chair's seat, behind its back, from a standoff 0.14 m from the back-off pose): drive to a
+        standoff at least ``other_side_deg`` around the object from this one and verify there (looking
+        over from higher up again if need be); ``hidden`` stands when no such standoff is free or it
+        cannot be reached."""
+        here = np.asarray(self.pose()[:2], float)
+        raw, inflated = self.world.occupancy(fresh=True)
+        bearing = math.atan2(here[1] - point[1], here[0] - point[0])
+        goal = standoff_goal(
+            inflated, raw, point, here, self.nav_cfg,
+            avoid_bearing=bearing, avoid_sep_rad=math.radians(self.s.other_side_deg),
+        )  # fmt: skip
+        if goal is None:
+            return hidden
+        self.enter("verify", f"{hidden.reason}: looking from another side")
+        if not self._drive(goal, optional=True, phase="verify"):
+            return hidden
+        self.result_goal = goal
+        v = self._verify(point)
+        if not v.accepted and v.occluded:
+            v = self._look_over(v.point if v.point is not None else point, v)
+        return v
+
     def _verify(self, point: np.ndarray, torso_height: float | None = None) -> Verification:
         """Query again from here and check the object in the front view, with the torso at
         ``torso_height`` (default: the height that puts ``point`` (3,) nearest the image centre)."""
@@ -1124,6 +1154,7 @@ def drive_to(
         if pose is None:
             return DriveOutcome(ErrorCode.HARDWARE_FAULT, "the world model has no pose of the robot", path)
         plannable = open_blind_zone(inflated, pose[:2], world.cfg.navigation.blind_radius_m)
+        raw = clear_footprint(raw, pose[:2], radius)
         res = plan_path(plannable, pose[:2], goal[:2], time_limit_s=plan_time_limit_s, raw=raw)
         if not res.ok or res.path is None:
             code = _PLAN_ERRORS.get(res.error or "", ErrorCode.NO_VALID_PATH)
@@ -1247,12 +1278,27 @@ def open_blind_zone(inflated: OccupancyGrid, xy: np.ndarray, radius_m: float) ->
     view (and their inflation stays OCCUPIED), so crossing the ring is safe (Nav2's planners allow
     unknown space for the same reason).
     """
-    data = inflated.data.copy()
-    rc = np.argwhere(data == UNKNOWN)
+    return _free_near(inflated, UNKNOWN, xy, radius_m)
+
+
+def clear_footprint(raw: OccupancyGrid, xy: np.ndarray, radius_m: float) -> OccupancyGrid:
+    """A copy of the raw grid ``raw`` whose OCCUPIED cells within ``radius_m`` of the robot's position
+    ``xy`` (2,) are FREE: nothing stands where the robot's base stands (Nav2's footprint clearing).
+    Mapped there, an obstacle is a pose or mapping error (a dining mission ended START_OCCUPIED
+    under a mapped blob, with the object 1 m away); the planner then escapes the inflation zone
+    along raw-free cells, and a robot hemmed in by obstacles beyond its footprint stays
+    START_OCCUPIED."""
+    return _free_near(raw, OCCUPIED, xy, radius_m)
+
+
+def _free_near(grid: OccupancyGrid, value: int, xy: np.ndarray, radius_m: float) -> OccupancyGrid:
+    """A copy of ``grid`` whose cells of ``value`` within ``radius_m`` of ``xy`` (2,) are FREE."""
+    data = grid.data.copy()
+    rc = np.argwhere(data == value)
     if len(rc):
-        near = np.linalg.norm(inflated.cell_to_world(rc) - np.asarray(xy, float), axis=1) <= radius_m
+        near = np.linalg.norm(grid.cell_to_world(rc) - np.asarray(xy, float), axis=1) <= radius_m
         data[rc[near, 0], rc[near, 1]] = FREE
-    return replace(inflated, data=data)
+    return replace(grid, data=data)
 
 
 def path_length(path: np.ndarray) -> float:
@@ -1313,18 +1359,17 @@ def path_blocked(
 ) -> bool:
     """Is the remaining path (M, 2) blocked by what the map now holds?
 
-    Blocked: a raw obstacle cell anywhere on it, or an inflated obstacle cell farther than
-    ``radius_m`` from the robot's position (a path may start inside the inflation zone: the planner's
-    escape segment). Unknown and out-of-grid cells do not block (the path was planned on free ones).
+    Blocked: an obstacle cell, raw or inflated, on it farther than ``radius_m`` from the robot's
+    position (a path may start inside the inflation zone: the planner's escape segment; under the
+    robot's footprint nothing stands: :func:`clear_footprint`). Unknown and out-of-grid cells do not
+    block (the path was planned on free ones).
     """
     pts = densify(np.asarray(path, float).reshape(-1, 2), raw.resolution / 2)
-    if len(pts) == 0:
-        return False
-    if (raw.values_at(pts) == OCCUPIED).any():
-        return True
     if pose is not None:
         pts = pts[np.linalg.norm(pts - np.asarray(pose[:2]), axis=1) > radius_m]
-    return bool((inflated.values_at(pts) == OCCUPIED).any())
+    if len(pts) == 0:
+        return False
+    return bool((raw.values_at(pts) == OCCUPIED).any() or (inflated.values_at(pts) == OCCUPIED).any())
 
 
 def project(point: np.ndarray, T_world_cam: np.ndarray, K: np.ndarray) -> tuple[float, float, float]:

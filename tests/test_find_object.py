@@ -15,7 +15,7 @@ import pytest
 from skill_fakes import FakeBase, FakeRig, FakeTorso, FakeWorldModel, Room, check_stopped, fast_cfg
 
 from hardware.errors import DriveFault
-from nav.occupancy import OCCUPIED, OccupancyGrid
+from nav.occupancy import FREE, OCCUPIED, OccupancyGrid
 from skills.find_object import (
     ErrorCode,
     FindObjectGoal,
@@ -23,6 +23,7 @@ from skills.find_object import (
     FindObjectSkill,
     Progress,
     best_torso_height,
+    clear_footprint,
     heatmap_peak_point,
     nearest_free_ring,
     open_blind_zone,
@@ -344,10 +345,23 @@ def test_goal_occupied_when_no_free_standoff(cfg):
 
 
 def test_start_occupied_when_the_robot_stands_in_an_obstacle(cfg):
+    # Obstacle cells under the footprint are cleared (nothing stands where the base stands), but
+    # this block reaches 0.3 m beyond it all round: no escape from the inflation zone.
     s = Setup(cfg)
-    s.room.add_box((START[0] - 0.2, START[1] - 0.2, START[0] + 0.2, START[1] + 0.2))
+    r_m = cfg.base.footprint_radius_m + 0.3
+    s.room.add_box((START[0] - r_m, START[1] - r_m, START[0] + r_m, START[1] + r_m))
     r = s.run()
     assert r.error_code is ErrorCode.START_OCCUPIED, r.message
+    check_stopped(s.base)
+
+
+def test_an_obstacle_mapped_under_the_robot_does_not_stop_it(cfg):
+    # A blob mapped where the base stands (a pose or mapping error) is cleared under the footprint.
+    s = Setup(cfg)
+    s.room.add_box((START[0] - 0.15, START[1] - 0.15, START[0] + 0.15, START[1] + 0.15))
+    r = s.run()
+    assert r.error_code is ErrorCode.NONE and r.verified, r.message
+    check_stopped(s.base)
 
 
 def test_no_valid_path_into_a_closed_pocket(cfg):
@@ -665,16 +679,21 @@ def test_verification_fails_when_the_view_is_occluded(cfg):
     assert not r.verified and "occluded" in r.message
     assert s.skill.last_verification is not None and not s.skill.last_verification.accepted
     assert any("looking over it" in m for _, _, m in r.events), r.events  # it tried from higher up
+    assert any("looking from another side" in m for _, _, m in r.events), r.events  # and elsewhere
+    check_stopped(s.base)
 
 
 def test_an_occluded_object_is_looked_at_again_from_higher_up(cfg):
     # Hidden behind something nearer (a chair back before a ball on its seat) unless the cameras
-    # look from near the top of the torso's range.
+    # look from higher up than the first look (the highest height that keeps the object in view
+    # depends on where the robot stopped).
     s = Setup(cfg, start=NEAR)
-    top = cfg.torso.max_height_m
+    first: list[float] = []
 
     def depth_by_height() -> float:
-        return 8.0 if s.torso.height() >= top - 0.1 else 0.3
+        if not first:
+            first.append(s.torso.height())
+        return 8.0 if s.torso.height() > first[0] + 0.05 else 0.3
 
     class OverTheTop(FakeWorldModel):
         def latest_view(self, camera):  # noqa: ANN001, ANN202
@@ -688,7 +707,41 @@ def test_an_occluded_object_is_looked_at_again_from_higher_up(cfg):
     assert r.error_code is ErrorCode.NONE and r.verified, r.message
     over = [m for _, _, m in r.events if "looking over it" in m]
     assert len(over) == 1 and "occluded" in over[0], r.events
-    assert s.torso.height() >= top - 0.1  # verified from up there
+    assert s.torso.height() > first[0] + 0.05  # verified from up there
+    assert not [m for _, _, m in r.events if "another side" in m], r.events
+
+
+def test_an_object_hidden_from_one_side_is_looked_at_from_another(cfg):
+    # Hidden at every torso height from the first standoff's side (a chair back before a ball on its
+    # seat, seen from behind the chair), in view from well around the object.
+    s = Setup(cfg, start=NEAR)
+    obj = np.asarray(OBJECT[:2])
+    first: list[float] = []
+
+    def bearing() -> float:
+        x, y, _ = s.base.planar()
+        return math.atan2(y - obj[1], x - obj[0])
+
+    class HiddenFromOneSide(FakeWorldModel):
+        def latest_view(self, camera):  # noqa: ANN001, ANN202
+            v = super().latest_view(camera)
+            if not first:
+                first.append(bearing())
+            hidden = abs(math.remainder(bearing() - first[0], 2 * math.pi)) < math.radians(30)
+            v.frame.depth[:] = 0.3 if hidden else 8.0
+            return v
+
+    s.world = HiddenFromOneSide(cfg, s.base, s.torso, s.room, object_point=OBJECT)
+    s.skill = FindObjectSkill(cfg, s.base, s.torso, FakeRig(cfg), s.world, SETTINGS)
+    r = s.run()
+    assert r.error_code is ErrorCode.NONE and r.verified, r.message
+    assert [m for _, _, m in r.events if "looking from another side" in m], r.events
+    x, y, _ = s.base.planar()
+    assert abs(math.remainder(bearing() - first[0], 2 * math.pi)) > math.radians(45)  # goal: > 60
+    lo, hi = cfg.navigation.standoff_m
+    assert lo - 0.1 <= math.hypot(obj[0] - x, obj[1] - y) <= hi + 0.1
+    assert r.goal_pose is not None and math.dist(r.goal_pose[:2], (x, y)) < 0.2  # reported as the goal
+    check_stopped(s.base)
 
 
 def test_verification_fails_when_the_requery_does_not_find_it(cfg):
@@ -782,6 +835,18 @@ def test_path_blocked_ignores_the_inflation_around_the_robot():
     escape = np.array([[1.3, 1.0], [1.3, 0.2], [0.5, 0.2]])
     assert inflated.values_at(escape[:1])[0] == OCCUPIED
     assert not path_blocked(raw, inflated, escape, (1.3, 1.0, 0.0), 0.3)
+    # nor is one that starts on an obstacle cell under the robot's footprint
+    assert not path_blocked(raw, inflated, np.array([[1.5, 1.0], [1.5, 0.2]]), (1.5, 1.0, 0.0), 0.3)
+
+
+def test_clear_footprint_frees_only_the_cells_under_the_robot():
+    data = np.zeros((40, 40), np.int8)
+    data[18:23, 18:23] = OCCUPIED  # a 0.25 m blob round (1.0, 1.0)
+    data[20, 35] = OCCUPIED  # an obstacle 0.75 m away
+    raw = OccupancyGrid(data, 0.05, (0.0, 0.0))
+    cleared = clear_footprint(raw, np.array([1.0, 1.0]), 0.3)
+    assert (cleared.data[18:23, 18:23] == FREE).all() and cleared.data[20, 35] == OCCUPIED
+    assert (raw.data[18:23, 18:23] == OCCUPIED).all()  # a copy
 
 
 def test_heatmap_peak_point_back_projects_the_peak_pixel():

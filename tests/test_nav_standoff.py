@@ -68,12 +68,16 @@ def test_prefers_a_pose_with_clearance_over_one_at_the_inflation_edge(robot_cfg)
     check_pose(pose, obj, inflated, nav)
 
 
+def island(robot_cfg) -> tuple[OccupancyGrid, np.ndarray, OccupancyGrid]:
+    """(raw grid, object point, inflated grid): a 0.6 m island in the room, the object on it."""
+    raw = room()
+    fill(raw, 2.7, 2.2, 3.3, 2.8)
+    return raw, np.array([3.0, 2.5, 0.9]), raw.inflate(robot_cfg.base.footprint_radius_m)
+
+
 def test_prefers_the_side_nearest_the_robot_and_reachable(robot_cfg):
     nav = robot_cfg.navigation
-    raw = room()
-    fill(raw, 2.7, 2.2, 3.3, 2.8)  # an island; the object sits on it
-    obj = np.array([3.0, 2.5, 0.9])
-    inflated = raw.inflate(robot_cfg.base.footprint_radius_m)
+    raw, obj, inflated = island(robot_cfg)
     east = standoff_goal(inflated, raw, obj, np.array([5.5, 2.5]), nav)
     west = standoff_goal(inflated, raw, obj, np.array([0.5, 2.5]), nav)
     assert east is not None and west is not None
@@ -98,6 +102,24 @@ def test_prefers_the_side_nearest_the_robot_and_reachable(robot_cfg):
     assert not in_closet(pose) and plan_path(inflated, robot, pose[:2]).ok
     inside = standoff_goal(inflated, closet, obj, np.array([1.9, 2.5]), nav)  # a robot in the closet
     assert inside is not None and in_closet(inside)
+
+
+def test_a_side_the_object_was_hidden_from_is_avoided(robot_cfg):
+    nav = robot_cfg.navigation
+    raw, obj, inflated = island(robot_cfg)
+    robot = np.array([5.5, 2.5])
+    east = standoff_goal(inflated, raw, obj, robot, nav)
+    assert east is not None and east[0] > 3.3
+    hidden = math.atan2(east[1] - obj[1], east[0] - obj[0])
+    other = standoff_goal(inflated, raw, obj, robot, nav, avoid_bearing=hidden)
+    assert other is not None
+    check_pose(other, obj, inflated, nav)
+    bearing = math.atan2(other[1] - obj[1], other[0] - obj[0])
+    assert abs(math.remainder(bearing - hidden, 2 * math.pi)) > math.radians(60)
+    # the nearest of the other sides to the robot: north or south of the island, not west
+    assert other[0] > 2.7
+    # nothing left once every side is excluded
+    assert standoff_goal(inflated, raw, obj, robot, nav, avoid_bearing=hidden, avoid_sep_rad=math.pi) is None
 
 
 def test_line_of_sight_ignores_the_objects_own_cells_but_not_a_wall(robot_cfg):
