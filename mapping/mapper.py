@@ -39,6 +39,7 @@ from mapping.map_io import save_map
 from mapping.splat.model import GaussianSnapshot
 from mapping.splat.trainer import Trainer, TrainerConfig, downscale_frame
 from mapping.tracking import KeyframeSelector, Tracker, TrackResult, estimate_overlap
+from mapping.tracking_log import TrackRecord, write_tracking_csv
 
 
 @dataclass(frozen=True)
@@ -118,6 +119,8 @@ class Mapper:
         self._frames = 0
         self._tracking_s = 0.0
         self._stamps: dict[int, float] = {}  # backend keyframe -> capture stamp
+        self._log: list[TrackRecord] = []  # the tracking log (mapping.tracking_log), under _log_lock
+        self._log_lock = threading.Lock()
         self._training_policy = KeyframeSelector(cfg.mapping.keyframe)
         # T_world_cam (4, 4), depth (H, W) and K (3, 3) of the tracking camera at the last training view
         self._last_training_view: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -156,9 +159,11 @@ class Mapper:
         with self._pose_lock:
             self._last_base, self._last_base_odom = result.T_world_base, T_odom_base
         if not result.keyframe.is_keyframe:
+            self._append_log(TrackRecord.of(result, T_odom_base, None))
             return MapperEvent(result, None, {})
         self._stamps[self.backend.num_keyframes] = rig.stamp
         kf = self.backend.add_keyframe(result, rig, T_odom_base)
+        self._append_log(TrackRecord.of(result, T_odom_base, kf))
         if not self._is_training_view(result, rig):
             self._trainer_ids[kf] = {}
             return MapperEvent(result, kf, {})
@@ -176,6 +181,15 @@ class Mapper:
                 self.language.add_keyframe(ids[name], frame.rgb)
         self._trainer_ids[kf] = ids
         return MapperEvent(result, kf, ids)
+
+    def _append_log(self, record: TrackRecord) -> None:
+        with self._log_lock:
+            self._log.append(record)
+
+    def tracking_log(self) -> list[TrackRecord]:
+        """Every tracked capture so far, oldest first (:mod:`mapping.tracking_log`)."""
+        with self._log_lock:
+            return list(self._log)
 
     def _is_training_view(self, result: TrackResult, rig: RigFrames) -> bool:
         """Whether a tracker keyframe also trains the splat: the robot.yaml keyframe policy applied
@@ -283,7 +297,13 @@ class Mapper:
         )
 
     def save(self, path: Path | str) -> Path:
-        """Save the splat map and the language field to folder ``path`` (:func:`mapping.map_io.save_map`;
-        safe while training)."""
-        extra = [] if self.language is None else [partial(save_language, self.language)]
+        """Save the splat map, the language field and the tracking log (``tracking.csv``) to folder
+        ``path`` (:func:`mapping.map_io.save_map`; safe while training)."""
+        extra = [self._write_tracking_log]
+        if self.language is not None:
+            extra.append(partial(save_language, self.language))
         return save_map(self.trainer, path, extra_writers=extra)
+
+    def _write_tracking_log(self, folder: Path) -> None:
+        loops = [(lc.match, lc.query) for lc in list(self.backend.loop_closures)]
+        write_tracking_csv(self.tracking_log(), self.backend.poses(), loops, folder / "tracking.csv")

@@ -9,6 +9,7 @@ from the provider's ground truth when it has one and are never seen by the skill
 from __future__ import annotations
 
 import argparse
+import math
 import shutil
 import signal
 import sys
@@ -243,9 +244,13 @@ def _record(
     rec.trajectory = world.trajectory()
     true_traj = getattr(robot, "true_trajectory", None)
     to_map = getattr(robot, "world_to_map", None)
-    if true_traj is not None and to_map is not None:  # evaluation only: drawn in the robot's map frame
-        xy = true_traj()[:, 1:3]
-        rec.true_trajectory = to_map(np.c_[xy, np.zeros(len(xy))])[:, :2]
+    if true_traj is not None and to_map is not None:  # evaluation only: in the robot's map frame
+        t_xy_yaw = true_traj()
+        xy = to_map(np.c_[t_xy_yaw[:, 1:3], np.zeros(len(t_xy_yaw))])[:, :2]
+        axis = to_map(np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]))
+        turn = math.atan2(axis[1, 1] - axis[0, 1], axis[1, 0] - axis[0, 0])  # world -> map heading
+        yaw = np.remainder(t_xy_yaw[:, 3] + turn + math.pi, 2 * math.pi) - math.pi
+        rec.true_trajectory = np.c_[t_xy_yaw[:, 0], xy, yaw]
     if summary["object_point"] is not None:
         rec.object_point = np.asarray(summary["object_point"], float)
     if summary["goal_pose"] is not None:

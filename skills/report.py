@@ -25,9 +25,10 @@ class MissionRecord:
     """What one mission produced, in the map frame.
 
     summary: the JSON result (``legs mission --json``). grid: the robot's occupancy grid or None.
-    planned_path (M, 2) and trajectory (T, 2) xy in metres; true_trajectory (T, 2) from evaluation
-    (simulation only); final_rgb (H, W, 3) uint8 front camera view at the end; heatmap (H, W) float in
-    [0, 1] relevancy of the query from that view; object_point (3,); goal_pose (x, y, yaw).
+    planned_path (M, 2) and trajectory (T, 2) xy in metres; true_trajectory (T, 4) rows (t monotonic s,
+    x, y, yaw) from evaluation (simulation only; written as ``true_trajectory.csv``); final_rgb
+    (H, W, 3) uint8 front camera view at the end; heatmap (H, W) float in [0, 1] relevancy of the
+    query from that view; object_point (3,); goal_pose (x, y, yaw).
     """
 
     summary: dict[str, Any]
@@ -61,7 +62,7 @@ def grid_image(rec: MissionRecord) -> np.ndarray:
         return np.stack([u, v], 1).round().astype(np.int32)
 
     for pts, colour in (
-        (rec.true_trajectory, (255, 150, 0)),
+        (None if rec.true_trajectory is None else rec.true_trajectory[:, 1:3], (255, 150, 0)),
         (rec.trajectory, (0, 170, 0)),
         (rec.planned_path, (30, 80, 230)),
     ):
@@ -96,6 +97,11 @@ def write_report(rec: MissionRecord, out: Path | str) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     s = rec.summary
     (out / "result.json").write_text(json.dumps(s, indent=2, default=_plain) + "\n")
+    if rec.true_trajectory is not None:  # to compare with the map's tracking.csv (same clock)
+        np.savetxt(
+            out / "true_trajectory.csv", rec.true_trajectory, fmt="%.4f", delimiter=",",
+            header="t,x,y,yaw", comments="",
+        )  # fmt: skip
     lines = [
         f"# Mission: {s.get('query')!r}",
         "",

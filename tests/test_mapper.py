@@ -4,6 +4,7 @@ poses, backend pose updates move the training views, background training runs, s
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import subprocess
 import sys
@@ -107,7 +108,7 @@ def test_backend_pose_update_moves_trainer_keyframes(mapped):
 
 
 def test_background_training_and_saved_map_loads(mapped, tmp_path):
-    mapper, _, _ = mapped
+    mapper, events, _ = mapped
     steps0 = mapper.stats().training_steps
     mapper.start_training()
     try:
@@ -126,6 +127,28 @@ def test_background_training_and_saved_map_loads(mapped, tmp_path):
     for tid, kf in mapper.trainer.store.keyframes.items():
         np.testing.assert_allclose(loaded.store.keyframes[tid].T_world_cam, kf.T_world_cam)
     assert np.isfinite(loaded.evaluate_psnr([0]))
+    check_tracking_log(mapper, events, path / "tracking.csv")
+
+
+def check_tracking_log(mapper, events, csv_path: Path) -> None:
+    """The saved tracking log has one row per tracked capture, in order, with the tracker's pose and
+    source, and the backend's optimized pose on keyframe rows."""
+    rows = list(csv.DictReader(csv_path.open()))
+    assert len(rows) == len(events) == mapper.stats().tracked
+    optimized = mapper.backend.poses()
+    for row, e in zip(rows, events, strict=True):
+        assert float(row["stamp"]) == pytest.approx(e.track.stamp, abs=1e-4)
+        T = e.track.T_world_base
+        assert float(row["x"]) == pytest.approx(T[0, 3], abs=1e-4)
+        assert float(row["yaw"]) == pytest.approx(np.arctan2(T[1, 0], T[0, 0]), abs=1e-4)
+        assert row["source"] == e.track.source and row["loss_reason"] == (e.track.loss_reason or "")
+        assert row["odom_x"] != ""  # the bag's wheel readings cover every capture
+        if e.backend_keyframe is None:
+            assert row["backend_keyframe"] == row["opt_x"] == ""
+        else:
+            assert int(row["backend_keyframe"]) == e.backend_keyframe
+            assert float(row["opt_y"]) == pytest.approx(optimized[e.backend_keyframe][1, 3], abs=1e-4)
+    assert rows[0]["source"] == "init" and rows[0]["keyframe_reason"] == "first"
 
 
 def _native_rig(robot_cfg, stamp: float) -> RigFrames:

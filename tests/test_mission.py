@@ -7,6 +7,7 @@ would make the default suite flaky; see the README's status."""
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import subprocess
@@ -20,6 +21,7 @@ from nav.occupancy import OccupancyGrid
 from skills.cli import UsageError
 from skills.find_object import Progress
 from skills.mission_cmd import execute_mission, format_progress
+from skills.report import MissionRecord, write_report
 
 
 def test_unknown_command_is_bad_input_before_the_robot_starts(robot_cfg, tmp_path):
@@ -41,6 +43,22 @@ def test_progress_line_shows_phase_map_and_eta():
         "ETA 9s",
     ):
         assert part in line
+
+
+def test_report_writes_the_true_trajectory_for_the_tracking_log(tmp_path):
+    grid = OccupancyGrid(np.zeros((20, 20), np.int8), 0.05, (0.0, 0.0))
+    true = np.array([[10.0, 0.1, 0.2, 0.0], [10.1, 0.2, 0.2, 0.1], [10.2, 0.3, 0.25, 0.2]])
+    rec = MissionRecord(summary={"query": "mug", "success": False}, grid=grid, true_trajectory=true)
+    write_report(rec, tmp_path)
+    rows = np.loadtxt(tmp_path / "true_trajectory.csv", delimiter=",", skiprows=1)
+    np.testing.assert_allclose(rows, true, atol=1e-4)
+    assert (tmp_path / "true_trajectory.csv").read_text().startswith("t,x,y,yaw\n")
+    assert (tmp_path / "occupancy.png").is_file()
+
+
+def true_at(true: np.ndarray, t: float) -> np.ndarray:
+    """(x, y) of a true_trajectory.csv table (rows t, x, y, yaw) at time t."""
+    return np.array([np.interp(t, true[:, 0], true[:, k]) for k in (1, 2)])
 
 
 @pytest.mark.slow
@@ -73,6 +91,14 @@ def test_absent_object_is_not_found_and_the_report_is_complete(tmp_path):
     assert (grid.data == 100).sum() > 100 and (grid.data == 0).sum() > 1000  # the scan mapped the room
     assert (out / "map" / "gaussians.ply").is_file()
     assert not (out / "work").exists()  # the scratch folder is removed once the map is saved
+    # The map's tracking log and the true trajectory share a clock and a frame (for diagnosis).
+    log = list(csv.DictReader((out / "map" / "tracking.csv").open()))
+    true = np.loadtxt(out / "true_trajectory.csv", delimiter=",", skiprows=1)
+    assert len(log) == summary["mapping"]["tracked"]
+    last = log[-1]
+    assert true[0, 0] <= float(last["stamp"]) <= true[-1, 0] + 1.0
+    est = np.array([float(last["x"]), float(last["y"])])
+    assert np.linalg.norm(est - true_at(true, float(last["stamp"]))) < 0.3
 
 
 @pytest.mark.slow
