@@ -114,6 +114,9 @@ navigation:
                                # inflation cut a grocery aisle off from the rest of the map
   floor_splat_radius_m: 0.30   # cap on a floor Gaussian's footprint (free evidence; obstacles win over it)
   trail_free_radius_m: 0.25    # disc around each past robot position marked free (< footprint: pose error)
+  path_clearance_m: 0.10       # plans keep this much beyond the footprint from mapped obstacles where the room
+                               # allows (a path at exactly the footprint radius scraped a dining chair, which
+                               # turned the base 15 deg unseen by the wheels); tighter gaps: the footprint alone
   blind_radius_m: 1.2          # floor this near the robot is below every camera's view: plans may cross it
   frontier_min_cells: 15       # frontier clusters smaller than this (0.75 m at 5 cm) are not worth a stop
   follower:                    # regulated pure pursuit; the base driver enforces base.* limits below it

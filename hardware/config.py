@@ -228,6 +228,7 @@ class Navigation(_Strict):
     standoff_m: tuple[PosFloat, PosFloat]
     standoff_extra_m: NonNegFloat
     standoff_clearance_m: NonNegFloat
+    path_clearance_m: NonNegFloat
     min_opacity: Annotated[float, Field(ge=0, le=1)]
     extent_sigma: PosFloat
     floor_max_z_m: NonNegFloat

@@ -1155,7 +1155,13 @@ def drive_to(
             return DriveOutcome(ErrorCode.HARDWARE_FAULT, "the world model has no pose of the robot", path)
         plannable = open_blind_zone(inflated, pose[:2], world.cfg.navigation.blind_radius_m)
         raw = clear_footprint(raw, pose[:2], radius)
-        res = plan_path(plannable, pose[:2], goal[:2], time_limit_s=plan_time_limit_s, raw=raw)
+        margin = world.cfg.navigation.path_clearance_m
+        res = plan_path(
+            with_clearance(raw, plannable, (pose[:2], goal[:2]), radius, margin),
+            pose[:2], goal[:2], time_limit_s=plan_time_limit_s, raw=raw,
+        )  # fmt: skip
+        if not res.ok:  # a gap narrower than the footprint plus the margin: the footprint alone
+            res = plan_path(plannable, pose[:2], goal[:2], time_limit_s=plan_time_limit_s, raw=raw)
         if not res.ok or res.path is None:
             code = _PLAN_ERRORS.get(res.error or "", ErrorCode.NO_VALID_PATH)
             return DriveOutcome(
@@ -1268,6 +1274,34 @@ def scan_in_place(
         if code is not ErrorCode.NONE:
             return code, f"scan turn {result.status.lower()}: {result.message}"
     return ErrorCode.NONE, f"scanned {len(heights)} turn(s)"
+
+
+def with_clearance(
+    raw: OccupancyGrid,
+    plannable: OccupancyGrid,
+    ends: tuple[np.ndarray, np.ndarray],
+    radius_m: float,
+    margin_m: float,
+) -> OccupancyGrid:
+    """``plannable`` (the inflated grid as planned on) with the raw grid's obstacles grown by
+    ``margin_m`` beyond the footprint ``radius_m``, except within ``radius_m + margin_m`` of the path's
+    ``ends`` (start, goal: (2,) each; a standoff or the robot may stand closer than that). A shortest
+    path hugs the inflation's edge, and a few centimetres of map or pose error then put the base
+    against the furniture (a dining chair scraped this way turned the base 15 degrees, which the
+    wheels never saw)."""
+    if margin_m <= 0:
+        return plannable
+    wide = raw.inflate(radius_m + margin_m).data == OCCUPIED
+    cells = np.argwhere(wide & (plannable.data == FREE))
+    if len(cells) == 0:
+        return plannable
+    xy = plannable.cell_to_world(cells)
+    keep = np.ones(len(cells), bool)
+    for end in ends:
+        keep &= np.linalg.norm(xy - np.asarray(end, float), axis=1) > radius_m + margin_m
+    data = plannable.data.copy()
+    data[cells[keep, 0], cells[keep, 1]] = OCCUPIED
+    return replace(plannable, data=data)
 
 
 def open_blind_zone(inflated: OccupancyGrid, xy: np.ndarray, radius_m: float) -> OccupancyGrid:

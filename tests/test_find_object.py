@@ -16,6 +16,7 @@ from skill_fakes import FakeBase, FakeRig, FakeTorso, FakeWorldModel, Room, chec
 
 from hardware.errors import DriveFault
 from nav.occupancy import FREE, OCCUPIED, OccupancyGrid
+from nav.planner import densify
 from skills.find_object import (
     ErrorCode,
     FindObjectGoal,
@@ -372,6 +373,43 @@ def test_no_valid_path_into_a_closed_pocket(cfg):
     r = s.run()
     assert r.error_code is ErrorCode.NO_VALID_PATH, r.message
     assert r.goal_pose is not None  # a standoff pose exists inside the pocket; no path leads there
+
+
+def _clearance_to(path: np.ndarray, box: tuple[float, float, float, float]) -> float:
+    """Least distance (m) of the densified path (M, 2) to the rectangle ``box``."""
+    pts = densify(np.asarray(path, float), 0.01)
+    dx = np.maximum.reduce([box[0] - pts[:, 0], np.zeros(len(pts)), pts[:, 0] - box[2]])
+    dy = np.maximum.reduce([box[1] - pts[:, 1], np.zeros(len(pts)), pts[:, 1] - box[3]])
+    return float(np.hypot(dx, dy).min())
+
+
+def test_paths_keep_a_margin_beyond_the_footprint_where_there_is_room(cfg):
+    # A wall between the robot and the object, open at its south end: the path rounds the end
+    # clearing it by the footprint radius plus navigation.path_clearance_m (without the margin: 0.29 m,
+    # the shortest path hugs the inflation; a dining path that did so scraped a chair).
+    s = Setup(cfg)
+    wall = (-0.6, -1.0, -0.3, 3.0)
+    s.room.add_box(wall)
+    r = s.run()
+    assert r.error_code is ErrorCode.NONE and r.verified, r.message
+    nav, radius = cfg.navigation, cfg.base.footprint_radius_m
+    assert nav.path_clearance_m > 0
+    assert _clearance_to(s.skill.last_path, wall) >= radius + nav.path_clearance_m - 0.05
+
+
+def test_a_gap_too_narrow_for_the_margin_is_still_driven_through(cfg):
+    # A wall across the room with one gap only 0.18 m wider than the footprint: planned at the
+    # footprint alone.
+    s = Setup(cfg)
+    radius = cfg.base.footprint_radius_m
+    half_gap = radius + 0.09
+    for box in ((-0.05, -3.0, 0.05, -half_gap), (-0.05, half_gap, 0.05, 3.0)):
+        s.room.add_box(box)
+    r = s.run(timeout_s=120.0)
+    assert r.error_code is ErrorCode.NONE and r.verified, r.message
+    x, _, _ = s.base.planar()
+    assert x > 0.05  # through the gap
+    check_stopped(s.base)
 
 
 @pytest.mark.parametrize(
