@@ -4,7 +4,9 @@ Each mission is a separate ``legs mission "find the NAME" --scene S --start X Y 
 (a fresh robot, map and world model), with NAME drawn from the scene's queried objects and the start
 pose drawn uniformly over the free floor (at least ``--clearance`` m from the object). A mission
 counts as a success when the skill succeeds, the final pose is within the standoff band +- 0.25 m
-of the object's box (floor plane) and faces it within 20 degrees; all three are measured by the
+of the object's box (floor plane), faces it within 20 degrees and the base touched nothing on the
+way (``contacts``: seconds of contact per thing, from the simulator's contacts at 10 Hz; a scraped
+dining chair turned the base 19 degrees unseen by the wheels); all of it is measured by the
 evaluation code (``legs mission --json``: distance_to_object_m, facing_error_deg), never by the
 skill. Each run also records ``closest_free_m`` (ground truth: the nearest collision-free base
 position to the object's box), and the totals count the missions whose band no base position
@@ -83,11 +85,13 @@ def closest_free_m(scene_name: str, name: str, step_m: float = 0.05, reach_m: fl
 
 
 def judge(result: dict, standoff: tuple[float, float]) -> bool:
-    """The mission test's criteria on ``legs mission --json`` output."""
+    """The mission test's criteria on ``legs mission --json`` output (a base that touched anything on
+    the way fails too: the driven path must stay out of the obstacles)."""
     d, f = result.get("distance_to_object_m"), result.get("facing_error_deg")
     lo, hi = standoff
     return bool(
         result.get("success")
+        and not result.get("contacts")
         and d is not None
         and lo - BAND_MARGIN_M <= d <= hi + BAND_MARGIN_M
         and f is not None
@@ -140,6 +144,7 @@ def main(argv: list[str] | None = None) -> int:
                 "elapsed_s",
                 "localization_error_m",
                 "localization_error_deg",
+                "contacts",
             )
             wall_s = round(time.monotonic() - t0, 1)
             if name not in reach:
@@ -153,9 +158,11 @@ def main(argv: list[str] | None = None) -> int:
             args.out.mkdir(parents=True, exist_ok=True)
             totals.clear()
             for r in runs:
-                t = totals.setdefault(r["scene"], {"successes": 0, "n": 0, "band_unreachable": 0})
+                empty = {"successes": 0, "n": 0, "band_unreachable": 0, "touched": 0}
+                t = totals.setdefault(r["scene"], empty)
                 t["successes"] += r["ok"]
                 t["n"] += 1
+                t["touched"] += bool(r.get("contacts"))
                 free = r["closest_free_m"]
                 t["band_unreachable"] += free is None or free > standoff[1] + BAND_MARGIN_M
             (args.out / "summary.json").write_text(

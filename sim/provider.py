@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import Counter
 
 import numpy as np
 
@@ -63,6 +64,7 @@ class SimSession:
             self.scene, cfg, start=start, downscale=downscale, depth_noise=depth_noise, seed=seed
         )
         self._trajectory: list[tuple[float, float, float, float]] = []  # (t, x, y, yaw) true
+        self._contacts: Counter[str] = Counter()  # truth samples in which the base touched each thing
         self._stop = threading.Event()
         self._sampler: threading.Thread | None = None
 
@@ -102,6 +104,7 @@ class SimSession:
     def _sample(self) -> None:
         while not self._stop.wait(1.0 / TRAJECTORY_HZ):
             self._trajectory.append((time.monotonic(), *self._robot.world.base_pose()))
+            self._contacts.update(self._robot.world.base_contacts())
 
     # --- evaluation (ground truth) ------------------------------------------------------------
     def true_pose(self) -> tuple[float, float, float]:
@@ -110,6 +113,11 @@ class SimSession:
     def true_trajectory(self) -> np.ndarray:
         """(T, 4) rows (t monotonic s, x, y, yaw) of the true base pose, sampled at 10 Hz."""
         return np.array(self._trajectory, float).reshape(-1, 4)
+
+    def base_contacts(self) -> dict[str, float]:
+        """Seconds (at the 10 Hz truth sampling) the base spent touching each piece of furniture, object
+        or the room boundary so far: the driven path should never touch anything."""
+        return {label: n / TRAJECTORY_HZ for label, n in sorted(self._contacts.items())}
 
     def device_diagnostics(self) -> dict:
         """See :meth:`sim.robot.SimRobot.device_diagnostics` (for reports)."""

@@ -209,6 +209,9 @@ class RemoteSimSession:
     def device_diagnostics(self) -> dict:
         return self._call("device_diagnostics")
 
+    def base_contacts(self) -> dict[str, float]:
+        return self._call("base_contacts")
+
     def _call(self, method: str, *args: Any) -> Any:
         if self._ctl is None:
             raise RemoteError("the simulated robot is not started")

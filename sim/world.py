@@ -675,7 +675,13 @@ class SimWorld:
                     f"{self.robot.base.footprint_radius_m} m) overlaps {', '.join(hits)}"
                 )
 
-    def _base_overlaps_locked(self) -> list[str]:
+    def base_contacts(self) -> list[str]:
+        """What the base penetrates now (labels, as :class:`PoseInCollision` names them; empty when it
+        touches nothing): evaluation of the driven path, never the robot software's."""
+        with self._lock:
+            return self._base_overlaps_locked(depth_m=0.0)  # resting contact penetrates ~5e-5 m
+
+    def _base_overlaps_locked(self, depth_m: float = 1e-4) -> list[str]:
         d = self.data
         r = self.robot.base.footprint_radius_m
         W, D = self.scene.room.size_m
@@ -684,7 +690,7 @@ class SimWorld:
         if not (r <= x <= W - r and r <= y <= D - r):
             hits.append(f"the room boundary (interior 0..{W} x 0..{D} m)")
         for c in d.contact[: d.ncon]:
-            if (c.geom1 in self._robot_geoms or c.geom2 in self._robot_geoms) and c.dist < -1e-4:
+            if (c.geom1 in self._robot_geoms or c.geom2 in self._robot_geoms) and c.dist < -depth_m:
                 other = c.geom2 if c.geom1 in self._robot_geoms else c.geom1
                 label = self._geom_label(int(other))
                 if label not in hits:

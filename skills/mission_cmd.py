@@ -229,6 +229,9 @@ def _summary(query: str, robot: Any, elapsed_s: float) -> dict[str, Any]:
         ):
             summary[key] = ev[key]
         summary["true_final_pose"] = ev["true_final_pose"]
+    contacts = getattr(robot, "base_contacts", None)
+    if contacts is not None:  # evaluation: seconds the base touched each thing (should be none)
+        summary["contacts"] = contacts()
     diagnostics = getattr(robot, "device_diagnostics", None)
     if diagnostics is not None:  # emulated devices' counters: tells a spurious fault from a real one
         summary["device_diagnostics"] = diagnostics()

@@ -77,6 +77,7 @@ def test_absent_object_is_not_found_and_the_report_is_complete(tmp_path):
     assert summary["mapping"]["keyframes"] > 0 and "segments" in summary["mapping"]
     # the estimate against the truth (evaluation only): scanning and exploring keep the map sound
     assert summary["localization_error_m"] < 0.3 and summary["localization_error_deg"] < 5.0, summary
+    assert summary["contacts"] == {}, summary["contacts"]  # the base touched nothing (ground truth)
     report = (out / "report.md").read_text()
     assert "## Devices" in report and "## Mapping" in report and "estimate is off by" in report
     assert "scan" in proc.stderr and "gaussians" in proc.stderr  # progress was shown

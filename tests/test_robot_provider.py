@@ -65,6 +65,7 @@ def test_session_exposes_hardware_and_measures_the_goal(robot_cfg, separate_proc
         assert robot.evaluate_goal("kettle", c - [2.0, 2.0, 0.0])["object_point_error_m"] == 0.0
         far = robot.evaluate_goal("kettle", c - [2.0, 2.0, 0.0] + [0.0, 0.0, 3.0])["object_point_error_m"]
         assert far > 2.0
+        assert robot.base_contacts() == {}  # standing in free space: nothing touched (evaluation)
 
 
 def test_remote_robot_drives_and_reports_faults_in_the_caller(robot_cfg):

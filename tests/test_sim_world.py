@@ -252,6 +252,8 @@ def test_many_small_steps_keep_time(at_start):
 )
 def test_obstacles_stop_the_base(at_start, robot_cfg, pose, axis, limit):
     at_start.set_base_pose(*pose)
+    at_start.step(0.01, (0.0, 0.0), 0.0)
+    assert at_start.base_contacts() == []  # evaluation's contact check: nothing touched yet
     w = 0.8 / robot_cfg.base.wheel_radius_m  # 0.8 m/s
     for _ in range(300):  # 3 s: would travel 2.4 m without the obstacle
         at_start.step(0.01, (w, w), 0.0)
@@ -259,6 +261,10 @@ def test_obstacles_stop_the_base(at_start, robot_cfg, pose, axis, limit):
     gap = abs(p[axis] - limit)
     assert gap < 0.02, p  # stopped at the obstacle, not through it
     assert abs(at_start.base_velocity()[0]) < 0.05
+    touched = at_start.base_contacts()
+    assert touched, "pressed against the obstacle, the base reports no contact"
+    if axis == 1 and limit > 1.0:
+        assert any("island" in t for t in touched), touched
 
 
 def test_set_base_pose_rejects_collisions(at_start):
