@@ -499,11 +499,7 @@ class _Run:
             self.result_point = point
             self._approach(point)
             self.enter("verify", f"checking {self.goal.query!r} in the front camera")
-            v = self._verify_from_farther(point)
-            if v is None:
-                v = self._verify(point)
-            if not v.accepted and v.occluded:
-                v = self._look_over(v.point if v.point is not None else point, v)
+            v = self._verify_here(point)
             if not v.accepted and v.occluded:
                 v = self._look_from_another_side(v.point if v.point is not None else point, v)
             self.skill.last_verification = v
@@ -1047,9 +1043,9 @@ class _Run:
     def _look_from_another_side(self, point: np.ndarray, hidden: Verification) -> Verification:
         """The object at ``point`` (3,) is still hidden from here at every torso height (a volleyball on
         a chair's seat, behind its back, from a standoff 0.14 m from the back-off pose): drive to a
-        standoff at least ``other_side_deg`` around the object from this one and verify there (looking
-        over from higher up again if need be); ``hidden`` stands when no such standoff is free or it
-        cannot be reached."""
+        standoff at least ``other_side_deg`` around the object from this one and verify there (from
+        farther back when it is out of the front view there, looking over from higher up again if need
+        be); ``hidden`` stands when no such standoff is free or it cannot be reached."""
         here = np.asarray(self.pose()[:2], float)
         raw, inflated = self.world.occupancy(fresh=True)
         bearing = math.atan2(here[1] - point[1], here[0] - point[0])
@@ -1063,7 +1059,15 @@ class _Run:
         if not self._drive(goal, optional=True, phase="verify"):
             return hidden
         self.result_goal = goal
-        v = self._verify(point)
+        # As at the first standoff (a volleyball on a seat 0.52 m away projected below the image).
+        return self._verify_here(point)
+
+    def _verify_here(self, point: np.ndarray) -> Verification:
+        """Verify ``point`` (3,) from the standoff the robot stands at: from farther back when it is out
+        of the front view here, and once more from higher up when something nearer hides it."""
+        v = self._verify_from_farther(point)
+        if v is None:
+            v = self._verify(point)
         if not v.accepted and v.occluded:
             v = self._look_over(v.point if v.point is not None else point, v)
         return v
