@@ -77,6 +77,11 @@ def planar_pose(x: float, y: float, yaw: float) -> np.ndarray:
     return T
 
 
+def planar(T: np.ndarray) -> tuple[float, float, float]:
+    """(x, y, yaw) of a 4x4 pose (yaw of its x axis in the floor plane): :func:`planar_pose`'s inverse."""
+    return float(T[0, 3]), float(T[1, 3]), math.atan2(float(T[1, 0]), float(T[0, 0]))
+
+
 class WheelOdometry:
     """Integrates the ``base_link`` pose in ``odom`` from successive encoder readings of both wheels.
 

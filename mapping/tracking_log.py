@@ -18,23 +18,19 @@ keyframes closed loops, and where the backend finally put each keyframe. Columns
 from __future__ import annotations
 
 import csv
-import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from hardware.diff_drive import planar
 from mapping.tracking import TrackResult
 
 COLUMNS = (
     "stamp", "x", "y", "yaw", "odom_x", "odom_y", "odom_yaw", "source", "loss_reason", "segment",
     "keyframe_reason", "inlier_ratio", "backend_keyframe", "opt_x", "opt_y", "opt_yaw", "loop_matches",
 )  # fmt: skip
-
-
-def _planar(T: np.ndarray) -> tuple[float, float, float]:
-    return float(T[0, 3]), float(T[1, 3]), math.atan2(float(T[1, 0]), float(T[0, 0]))
 
 
 @dataclass(frozen=True)
@@ -60,8 +56,8 @@ class TrackRecord:
         kf = result.keyframe
         return cls(
             stamp=float(result.stamp),
-            pose=_planar(result.T_world_base),
-            odom=None if T_odom_base is None else _planar(T_odom_base),
+            pose=planar(result.T_world_base),
+            odom=None if T_odom_base is None else planar(T_odom_base),
             source=result.source,
             loss_reason=result.loss_reason,
             segment=int(result.segment),
@@ -88,7 +84,7 @@ def write_tracking_csv(
         w.writerow(COLUMNS)
         for r in records:
             kf = r.backend_keyframe
-            opt = _planar(optimized[kf]) if kf is not None and kf in optimized else None
+            opt = planar(optimized[kf]) if kf is not None and kf in optimized else None
             w.writerow(
                 [
                     f"{r.stamp:.4f}", *(f"{v:.4f}" for v in r.pose),

@@ -20,7 +20,6 @@ Every public method is thread-safe. The map persists across :meth:`start` / :met
 from __future__ import annotations
 
 import copy
-import math
 import threading
 import time
 from dataclasses import dataclass, replace
@@ -30,7 +29,7 @@ import numpy as np
 import torch
 
 from hardware.config import RobotConfig
-from hardware.diff_drive import planar_pose
+from hardware.diff_drive import planar, planar_pose
 from hardware.errors import HardwareFault
 from hardware.interfaces import Base, CameraFrame, CameraRig, Odometry, RigFrames, Torso
 from mapping.language.crop_evidence import CropEvidence, index_keyframes, with_crop_evidence
@@ -107,11 +106,6 @@ class View:
     frame: CameraFrame
     T_world_cam: np.ndarray
     torso_height: float
-
-
-def planar(T: np.ndarray) -> tuple[float, float, float]:
-    """(x, y, yaw) of a 4x4 pose (yaw of its x axis in the floor plane)."""
-    return float(T[0, 3]), float(T[1, 3]), math.atan2(float(T[1, 0]), float(T[0, 0]))
 
 
 class WorldModel:
