@@ -35,6 +35,22 @@ def robot(robot_cfg):
         yield r
 
 
+@pytest.fixture(autouse=True)
+def healthy_robot(request):
+    """Each test that uses the shared robot starts it released and fault-free: a drive fault latched
+    in an earlier test (a 0.22 s stall of this 2-core machine's control thread trips the drives' RPDO
+    deadline) would otherwise fail every test after it."""
+    if "robot" not in request.fixturenames:
+        yield
+        return
+    r = request.getfixturevalue("robot")
+    if r.base.safety.estop_latch.active:
+        r.base.reset_estop()
+    if r.base.safety.fault is not None:
+        r.base.reset()
+    yield
+
+
 def test_robot_moves_only_through_its_drivers(robot):
     w = robot.world
     x0, y0, yaw0 = w.base_pose()
