@@ -57,8 +57,8 @@ class MapperEvent:
 class MapperStats:
     """Counts so far: captures given, tracker-accepted captures, backend keyframes, trainer keyframes,
     Gaussians, training steps, loop closures (accepted, and rejected by the pose graph's gate), bundle
-    adjustments, the tracker's lost / rejected reasons, new segments and relocalizations, seconds spent
-    in tracking, and the PSNR (dB) of the last training step (None before one)."""
+    adjustments, the tracker's lost / rejected reasons, new segments, relocalizations and wheel slips,
+    seconds spent in tracking, and the PSNR (dB) of the last training step (None before one)."""
 
     frames: int = 0
     tracked: int = 0
@@ -71,6 +71,7 @@ class MapperStats:
     bundle_adjustments: int = 0
     segments: int = 0
     relocalizations: int = 0
+    wheel_slips: int = 0
     lost: dict[str, int] = field(default_factory=dict)
     rejected: dict[str, int] = field(default_factory=dict)
     tracking_s: float = 0.0
@@ -290,6 +291,7 @@ class Mapper:
             bundle_adjustments=len(self.backend.ba_results),
             segments=t.segments,
             relocalizations=t.relocalizations,
+            wheel_slips=t.wheel_slips,
             lost=dict(t.lost),
             rejected=dict(t.rejected),
             tracking_s=self._tracking_s,

@@ -182,7 +182,11 @@ class FindObjectSettings:
     within ``verify_match_m``: from a decoy's standoff the real kettle was in view 4.7 m farther on,
     from a second decoy's too).
     verify_backoff_m: how much farther than the standoff the robot may back off to see an object
-    that is below (or above) the front camera's view there at every torso height;
+    that is below (or above) the front camera's view there at every torso height (a wall clock 2 m
+    up needs ~3.5 m in all); backoff_fan_deg / backoff_fan_steps: back-off poses are looked for on
+    the line from the object through the standoff and on this many lines each side of it, up to
+    this far round (a table behind the robot blocks the straight line); backoff_attempts: how many
+    of them (nearest first) the robot tries to drive to before it verifies where it stands;
     verify_match_m: how close the 3D point under the front view's relevancy peak must be to the
     re-queried object point for the peak to count as seeing it; also how near a match must be to
     one that close views did not confirm to count as that match.
@@ -194,7 +198,8 @@ class FindObjectSettings:
     looked at once more from a standoff at least this far around it from the first one.
     torso_link_resets: torso link faults (no valid reply in time) reset per run before one ends it.
     reface_deg: after an accepted verification the robot turns to face the re-queried point when its
-    heading is more than this off.
+    heading is more than this off (the follower's yaw tolerance: at 10, a pizza box's point 9.4 deg
+    off plus that point's offset from the box's centre left the robot 21 deg off the box).
     language_steps_per_scan / train_wait_s / requery_s: after the first scan the robot stands still
     and lets the language field train (full CPU) until it has taken this many more steps or
     ``train_wait_s`` passed, querying every ``requery_s`` and moving on as soon as the object is found
@@ -230,8 +235,11 @@ class FindObjectSettings:
     reverify_margin: float = 0.05
     other_side_deg: float = 60.0
     torso_link_resets: int = 1
-    verify_backoff_m: float = 2.0
-    reface_deg: float = 10.0
+    verify_backoff_m: float = 3.5
+    backoff_fan_deg: float = 40.0
+    backoff_fan_steps: int = 2
+    backoff_attempts: int = 3
+    reface_deg: float = 5.0
     language_steps_per_scan: int = 400
     train_wait_s: float = 120.0
     requery_s: float = 15.0
@@ -976,20 +984,19 @@ class _Run:
 
     def _verify_from_farther(self, point: np.ndarray) -> Verification | None:
         """An object too low (or high) for the front camera at the standoff, at any torso height, is
-        verified from the nearest pose farther back along the line from it that sees it (up to
-        ``verify_backoff_m`` more), and the robot then returns to the standoff goal. None when the
-        object is in view from here, or no such pose is free and reachable (verify here then)."""
+        verified from the nearest pose farther back from it that sees it (up to ``verify_backoff_m``
+        more; see :meth:`_backoff_poses`), and the robot then returns to the standoff goal. None when
+        the object is in view from here, or no such pose is free and reachable (verify here then)."""
         cam, n = self.skill.camera, self.s.verify_torso_candidates
         pose = self.pose()
         if in_front_view(self.cfg, cam, pose, point, best_torso_height(self.cfg, cam, pose, point, n)):
             return None
         _, inflated = self.world.occupancy(fresh=True)
-        backoff = self._backoff_pose(point, pose, inflated)
-        if backoff is None:
-            return None
-        d, look = backoff
-        self.enter("verify", f"the object is out of the front view here: looking from {d:.2f} m")
-        if not self._drive(look, optional=True, phase="verify"):
+        for d, look in self._backoff_poses(point, pose, inflated)[: self.s.backoff_attempts]:
+            self.enter("verify", f"the object is out of the front view here: looking from {d:.2f} m")
+            if self._drive(look, optional=True, phase="verify"):
+                break
+        else:
             return None
         v = self._verify(point)
         if v.accepted and self.result_goal is not None:
@@ -997,33 +1004,46 @@ class _Run:
             self._drive(self.result_goal)
         return v
 
-    def _backoff_pose(
+    def _backoff_poses(
         self, point: np.ndarray, pose: Pose2D, inflated: OccupancyGrid
-    ) -> tuple[float, Pose2D] | None:
-        """(distance from the object, pose) of the nearest free pose on the line from ``point`` (3,)
-        through the robot that has it in the front view, or None. Well inside the image first (a fifth
-        of it: the re-query's point, the tracked camera pose and where the robot stops all differ a
-        little from this plan; a 5 % margin still missed a floor object), then 5 % (a wall clock 1.85 m
-        up is a fifth inside the image only from far beyond any room)."""
+    ) -> list[tuple[float, Pose2D]]:
+        """(distance from the object, pose facing it) of the free poses that have ``point`` (3,) in the
+        front view, on the line from it through the robot or up to ``backoff_fan_deg`` either side of
+        that line, nearest first (then the straighter). Those well inside the image (a fifth of it: the
+        re-query's point, the tracked camera pose and where the robot stops all differ a little from
+        this plan; a 5 % margin still missed a floor object) when there are any, else a tenth, else
+        5 % (a wall clock 2 m up, 0.5 m above the camera at full torso height, is a fifth inside the
+        image only from far beyond any room; at 2.6 m only its lower rim was in the image, too little
+        for the re-query)."""
         cam, n = self.skill.camera, self.s.verify_torso_candidates
         here, obj = np.asarray(pose[:2], float), np.asarray(point[:2], float)
         d0 = float(np.linalg.norm(here - obj))
-        away = (here - obj) / max(d0, 1e-6)
-        yaw = math.atan2(-away[1], -away[0])
+        bearing = math.atan2(here[1] - obj[1], here[0] - obj[0])
         dists = np.arange(d0 + 0.05, d0 + self.s.verify_backoff_m + 1e-9, 0.05)
-        xys = obj + dists[:, None] * away
-        free = inflated.values_at(xys) == FREE
-        looks = [
-            (float(d), (float(xy[0]), float(xy[1]), yaw))
-            for d, xy, ok in zip(dists, xys, free, strict=True)
-            if ok
-        ]
-        heights = [best_torso_height(self.cfg, cam, look, point, n) for _, look in looks]
-        for margin in (0.2, 0.05):
-            for (d, look), h in zip(looks, heights, strict=True):
-                if in_front_view(self.cfg, cam, look, point, h, margin=margin):
-                    return d, look
-        return None
+        fan = math.radians(self.s.backoff_fan_deg)
+        offsets = sorted(np.linspace(-fan, fan, 2 * self.s.backoff_fan_steps + 1), key=abs)
+        looks: list[tuple[float, float, Pose2D]] = []
+        for off in offsets:
+            a = bearing + off
+            xys = obj + dists[:, None] * np.array([math.cos(a), math.sin(a)])
+            free = inflated.values_at(xys) == FREE
+            yaw = math.atan2(-math.sin(a), -math.cos(a))
+            looks += [
+                (float(d), abs(off), (float(xy[0]), float(xy[1]), yaw))
+                for d, xy, ok in zip(dists, xys, free, strict=True)
+                if ok
+            ]
+        looks.sort(key=lambda c: (round(c[0], 3), c[1]))
+        heights = [best_torso_height(self.cfg, cam, look, point, n) for _, _, look in looks]
+        for margin in (0.2, 0.1, 0.05):
+            seen = [
+                (d, look)
+                for (d, _, look), h in zip(looks, heights, strict=True)
+                if in_front_view(self.cfg, cam, look, point, h, margin=margin)
+            ]
+            if seen:
+                return seen
+        return []
 
     def _look_over(self, point: np.ndarray, hidden: Verification) -> Verification:
         """The object at ``point`` (3,) was hidden behind something nearer (a chair back in front of a

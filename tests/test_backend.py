@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from synthetic_room import ray_cast_room
 
+from hardware.interfaces import Odometry
 from mapping.backend import (
     Backend,
     BundleAdjustmentSettings,
@@ -327,3 +328,22 @@ def test_bundle_adjustment_switch(robot_cfg, enabled):
     assert be.num_keyframes == 4 and len(be.poses()) == 4
     assert len(be.ba_results) == (2 if enabled else 0)
     np.testing.assert_allclose(be.tracked_pose(3), res.T_world_base)
+
+
+def test_a_wheel_slip_keyframe_gets_no_wheel_factor(robot_cfg):
+    """Furniture turned the base 4 degrees while the wheels turned 0.2 (the tracker's wheel_slip): the
+    backend keeps the visual heading instead of pulling it towards the wheels' (~3.2 degrees)."""
+    from test_tracking import planar as base_pose
+    from test_tracking import rig
+
+    tr = Tracker(robot_cfg)
+    be = Backend(robot_cfg, bundle_adjustment=False)
+    yaw = np.radians(4.0)
+    for i, (true_yaw, odo_yaw) in enumerate([(0.0, 0.0), (yaw, np.radians(0.2))]):
+        tr.add_odometry(Odometry(0.1 * i, 0.0, 0.0, odo_yaw, 0.0, 0.0))
+        frames = rig(robot_cfg, 0.1 * i, base_pose(0.0, 0.0, true_yaw))
+        res = tr.track(frames)
+        be.add_keyframe(res, frames, tr.wheel_pose_at(0.1 * i))
+    assert res.keyframe.reason == "wheel_slip"
+    T = be.poses()[1]
+    assert np.degrees(np.arctan2(T[1, 0], T[0, 0])) == pytest.approx(4.0, abs=0.3)

@@ -580,6 +580,29 @@ def test_a_wall_clock_above_the_view_is_verified_from_across_the_room(cfg):
     check_stopped(s.base)
 
 
+def test_a_clock_whose_straight_back_off_is_blocked_is_seen_from_one_side(cfg):
+    """A clock 2.1 m up (the dining clock's re-queried height) needs ~3.5 m to come into the front
+    view; a table fills the line straight back from the standoff there, so the robot backs off along
+    a line to one side of it."""
+    high = (2.9, 0.0, 2.1)
+    s = Setup(cfg, start=NEAR, object_point=high)
+    table = (-1.6, -0.5, -0.2, 0.5)
+    s.room.add_box(table)
+    poses: list = []
+    s.world.on_pose = lambda pose: poses.append(pose[:2])
+    r = s.run()
+    assert r.error_code is ErrorCode.NONE and r.verified, r.message
+    looks = [m for _, _, m in r.events if "looking from" in m]
+    assert looks and float(re.search(r"from (\d+\.\d+) m", looks[0]).group(1)) > 3.0, looks
+    xy = np.array(poses)
+    far = xy[np.argmin(xy[:, 0])]  # the back-off pose: beside the table, not on the line through it
+    assert far[0] < 0.0 and abs(far[1]) > 0.5 + cfg.base.footprint_radius_m, far
+    x, y, _ = s.base.planar()
+    lo, hi = cfg.navigation.standoff_m
+    assert lo - 0.1 <= math.hypot(x - high[0], y - high[1]) <= hi + 0.1  # back in the band
+    check_stopped(s.base)
+
+
 def test_the_robot_turns_to_face_the_point_the_verification_found(cfg):
     s = Setup(cfg)
     moved: list[np.ndarray] = []

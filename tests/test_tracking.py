@@ -220,17 +220,50 @@ def test_map_starts_at_wheel_pose_and_vo_agrees_with_wheels(robot_cfg):
     assert np.allclose(res.T_world_base[:3, 3], (0.56, 0.2, 0.0), atol=0.01)
 
 
-def test_vo_disagreeing_with_wheels_is_flagged_and_wheels_used(robot_cfg):
-    """Images say the robot stands still; the wheels say it drove 8 cm: flagged, wheel pose used."""
+def test_vision_moving_the_base_off_the_floor_is_flagged_and_wheels_used(robot_cfg):
+    """The camera rose 6 cm that neither the wheels nor the torso reading account for (a lagging
+    torso reading, not a slip: the base cannot leave the floor): flagged, the wheel pose used."""
+    tr = Tracker(robot_cfg)
+    tr.add_odometry(Odometry(0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    tr.add_odometry(Odometry(0.1, 0.0, 0.0, 0.0, 0.0, 0.0))
+    tr.track(rig(robot_cfg, 0.0, np.eye(4)))
+    raised = np.eye(4)
+    raised[2, 3] = 0.04
+    res = tr.track(rig(robot_cfg, 0.1, raised))
+    assert res.loss_reason == "disagrees_with_wheel_odometry" and res.source == "wheel"
+    assert np.allclose(res.T_world_base, np.eye(4), atol=1e-9)
+    assert tr.stats.lost == {"disagrees_with_wheel_odometry": 1} and tr.stats.wheel_slips == 0
+    assert res.keyframe.is_keyframe and res.keyframe.reason == "new_segment" and res.segment == 1
+
+
+def test_wheels_spinning_against_an_obstacle_are_a_slip_and_vision_wins(robot_cfg):
+    """Images say the robot stands still; the wheels say it drove 8 cm (spinning against a wall):
+    VO, confirmed by PnP, keeps the pose."""
     tr = Tracker(robot_cfg)
     tr.add_odometry(Odometry(0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
     tr.add_odometry(Odometry(0.1, 0.18, 0.0, 0.0, 0.8, 0.0))
     tr.track(rig(robot_cfg, 0.0, np.eye(4)))
     res = tr.track(rig(robot_cfg, 0.1, np.eye(4)))
-    assert res.loss_reason == "disagrees_with_wheel_odometry" and res.source == "wheel"
-    assert np.allclose(res.T_world_base, planar(0.18), atol=1e-9)
-    assert tr.stats.lost == {"disagrees_with_wheel_odometry": 1}
-    assert res.keyframe.is_keyframe and res.keyframe.reason == "new_segment" and res.segment == 1
+    assert res.source == "vo" and res.loss_reason is None
+    assert res.keyframe.is_keyframe and res.keyframe.reason == "wheel_slip" and res.segment == 0
+    assert np.allclose(res.T_world_base, np.eye(4), atol=0.005)
+    assert tr.stats.wheel_slips == 1 and not tr.stats.lost
+
+
+def test_a_base_turned_by_a_bump_keeps_the_visual_heading(robot_cfg):
+    """Furniture turned the base 4 degrees while the wheels turned 0.2: the pose follows the images,
+    and the frames after it track on from there."""
+    tr = Tracker(robot_cfg)
+    yaw = np.radians(4.0)
+    for i, (true_yaw, odo_yaw) in enumerate([(0.0, 0.0), (yaw, np.radians(0.2)), (yaw, np.radians(0.2))]):
+        tr.add_odometry(Odometry(0.1 * i, 0.0, 0.0, odo_yaw, 0.0, 0.0))
+        res = tr.track(rig(robot_cfg, 0.1 * i, planar(0.0, 0.0, true_yaw)))
+        if i == 1:
+            assert res.keyframe.reason == "wheel_slip", res
+    assert res.source == "vo" and res.loss_reason is None
+    got = np.degrees(np.arctan2(res.T_world_base[1, 0], res.T_world_base[0, 0]))
+    assert got == pytest.approx(4.0, abs=0.3)
+    assert tr.stats.wheel_slips == 1 and not tr.stats.lost
 
 
 def test_unrelated_view_is_a_counted_loss_not_silent_drift(robot_cfg):
@@ -343,13 +376,15 @@ def test_ate_and_rpe_measure_a_known_error():
 
 def test_wheel_pose_is_extrapolated_with_its_velocity_between_slow_readings(robot_cfg):
     """A reading at t=0 driving 0.3 m/s, frames at 0 and 0.3 s: the wheel prior for the second frame
-    is 9 cm ahead (the static images disagree, so it is also the pose used)."""
+    is 9 cm ahead, and VO, which sees the 9 cm, agrees with it (no disagreement, no slip)."""
     tr = Tracker(robot_cfg)
     tr.add_odometry(Odometry(0.0, 0.0, 0.0, 0.0, 0.3, 0.0))
     tr.track(rig(robot_cfg, 0.0, np.eye(4)))
-    res = tr.track(rig(robot_cfg, 0.3, np.eye(4)))
-    assert res.source == "wheel" and np.allclose(res.T_world_base, planar(0.09), atol=1e-9)
-    late = tr.track(rig(robot_cfg, 0.3 + tr.settings.max_odometry_gap_s, np.eye(4)))
+    assert np.allclose(tr.wheel_pose_at(0.3), planar(0.09), atol=1e-9)
+    res = tr.track(rig(robot_cfg, 0.3, planar(0.09)))
+    assert res.source == "vo" and res.loss_reason is None and res.keyframe.reason != "wheel_slip"
+    assert np.allclose(res.T_world_base, planar(0.09), atol=0.01)
+    late = tr.track(rig(robot_cfg, 0.3 + tr.settings.max_odometry_gap_s, planar(0.09)))
     assert late.source in ("vo", "hold")  # beyond the gap the wheels give no prior at all
 
 

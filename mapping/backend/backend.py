@@ -97,7 +97,9 @@ class Backend:
             step = np.linalg.inv(prev.T_world_base_tracked) @ result.T_world_base
             self.graph.add_keyframe(kf, self.graph.pose(kf - 1) @ step)
             self.graph.add_odometry(kf - 1, kf, step, result.source, result.inlier_ratio)
-            if result.source == "vo" and T_odom_base is not None and prev.T_odom_base is not None:
+            slipped = result.keyframe.reason == "wheel_slip"  # the wheels were wrong over this step
+            wheels = T_odom_base is not None and prev.T_odom_base is not None
+            if result.source == "vo" and not slipped and wheels:
                 wheel = np.linalg.inv(prev.T_odom_base) @ T_odom_base
                 self.graph.add_odometry(kf - 1, kf, wheel, "wheel")
         self._kf[kf] = _KeyframeInfo(result.T_world_base, T_odom_base, h)

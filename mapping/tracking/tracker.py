@@ -15,6 +15,9 @@ Fusion with wheel odometry (base_link in ``odom``, planar):
   ``reloc_keyframes`` keyframes before the current one ("relocalized", a keyframe). cv2.Odometry
   takes no initial guess, so in the tracker the wheels act as a gate and a fallback; the backend
   weighs them against VO as between-factors.
+- Where the wheels alone disagree with VO, the base may have slipped (touching furniture turns it
+  without the wheels turning): VO is kept when PnP confirms it and the motion stays on the floor
+  ("wheel_slip", a keyframe; the backend then adds no wheel factor for the step).
 - When VO fails any check, the step is flagged lost (reason counted) and the wheel motion since the
   keyframe is used instead (the pose is held where there is no odometry); the frame then starts a new
   keyframe segment so tracking resumes from it rather than drifting silently.
@@ -52,6 +55,11 @@ class TrackerSettings:
     depth_tolerance_m: depth agreement for an inlier.
     pnp_features: ORB features per image for the PnP fallback; pnp_min_inliers: PnP inliers it needs.
     reloc_keyframes: earlier keyframes a lost frame is relocalized against.
+    slip_*: wheel slip (see :meth:`Tracker._is_wheel_slip`): VO that disagrees with the wheels is
+    still taken when its inlier ratio is at least slip_min_inlier_ratio, the PnP estimate (ORB
+    features, independent of VO's photometric/depth alignment) agrees with it within
+    slip_max_vision_diff_m / slip_max_vision_diff_deg, and the base motion they imply stays on the
+    floor (height change <= slip_max_z_m, tilt <= slip_max_tilt_deg).
     """
 
     min_valid_depth: float = 0.2
@@ -66,6 +74,11 @@ class TrackerSettings:
     pnp_features: int = 800
     pnp_min_inliers: int = 30
     reloc_keyframes: int = 5
+    slip_min_inlier_ratio: float = 0.95
+    slip_max_vision_diff_m: float = 0.03
+    slip_max_vision_diff_deg: float = 1.5
+    slip_max_z_m: float = 0.02
+    slip_max_tilt_deg: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -92,6 +105,7 @@ class TrackerStats:
     keyframe_retries: int = 0
     pnp_recoveries: int = 0
     relocalizations: int = 0
+    wheel_slips: int = 0
     rejected: Counter[str] = field(default_factory=Counter)
     lost: Counter[str] = field(default_factory=Counter)
 
@@ -107,6 +121,7 @@ class _Keyframe:
     features: object | None = None  # ORB features for the PnP fallback, computed when first needed
 
 
+_DISAGREES = "disagrees_with_wheel_odometry"
 _MAX_ODOMETRY = 8192  # buffered wheel readings (minutes at the feed rate)
 _STAMP = attrgetter("stamp")
 
@@ -256,6 +271,8 @@ class Tracker:
                 )
             T_kf_cam, loss, inliers, overlap = self._estimate(kf.frame, np.eye(4), frame, T_kf_cam_wheel)
             source, reason = "vo", None
+            # VO that only the wheels disagree with: a wheel slip, if PnP confirms it (below).
+            slip = (T_kf_cam, inliers) if loss == _DISAGREES else None
             prev = self._prev
             if loss is not None and prev is not None and prev.frame is not kf.frame:
                 # Beyond cv2.Odometry's basin from the keyframe (~5 deg): track from the previous frame
@@ -265,11 +282,20 @@ class Tracker:
                 T_kf_cam2, loss2, inliers2, _ = self._estimate(prev.frame, T_kf_prev, frame, T_kf_cam_wheel)
                 if loss2 is None:
                     T_kf_cam, loss, inliers, reason = T_kf_cam2, None, inliers2, "tracking_weak"
+                elif loss2 == _DISAGREES and slip is None:
+                    slip = (T_kf_cam2, inliers2)
             if loss is not None:
                 T_kf_cam3, loss3, inliers3, overlap3 = self._estimate_pnp(kf, cam.rgb, frame, T_kf_cam_wheel)
                 if loss3 is None:
                     self.stats.pnp_recoveries += 1
                     T_kf_cam, loss, inliers, reason = T_kf_cam3, None, inliers3, "tracking_pnp"
+                elif (
+                    loss3 == _DISAGREES
+                    and slip is not None
+                    and self._is_wheel_slip(*slip, T_kf_cam3, kf.torso_height, T_base_cam)
+                ):
+                    self.stats.wheel_slips += 1
+                    (T_kf_cam, inliers), loss, reason = slip, None, "wheel_slip"
             for old in reversed(self._recent if loss is not None else []):
                 if old is kf:
                     continue
@@ -372,5 +398,32 @@ class Tracker:
             ) > s.wheel_max_translation_diff_m + s.wheel_relative_tolerance * t_wheel or (
                 rotation_deg(D[:3, :3]) > s.wheel_max_rotation_diff_deg + s.wheel_relative_tolerance * r_wheel
             ):
-                return "disagrees_with_wheel_odometry"
+                return _DISAGREES
         return None
+
+    def _is_wheel_slip(
+        self,
+        T_kf_cam_vo: np.ndarray,
+        vo_inliers: float,
+        T_kf_cam_pnp: np.ndarray,
+        kf_torso_height: float,
+        T_base_cam: np.ndarray,
+    ) -> bool:
+        """Is a VO estimate T_kf_cam (4, 4; the frame's optical frame in the keyframe's) that only the
+        wheel odometry disagrees with a wheel slip, so vision should win? The base touching furniture
+        turns or pushes it without the wheels turning (a dining chair turned the base 15 degrees;
+        the wheels said 0.2) and wheels spin against an obstacle. Yes when VO is nearly all inliers,
+        the PnP estimate (ORB features: independent of VO) agrees with it, and the base motion both
+        imply stays on the floor; a vision error, such as a camera moved by a torso whose reading lags,
+        moves the base off the floor and leaves the wheels in charge."""
+        s = self.settings
+        if vo_inliers < s.slip_min_inlier_ratio:
+            return False
+        D = np.linalg.inv(T_kf_cam_pnp) @ T_kf_cam_vo
+        apart_m, apart_deg = np.linalg.norm(D[:3, 3]), rotation_deg(D[:3, :3])
+        if apart_m > s.slip_max_vision_diff_m or apart_deg > s.slip_max_vision_diff_deg:
+            return False
+        T_kf_base_cam = self.cfg.T_base_cam(self.camera, kf_torso_height)
+        T_kf_base = T_kf_base_cam @ T_kf_cam_vo @ np.linalg.inv(T_base_cam)
+        tilt = np.degrees(np.arccos(np.clip(T_kf_base[2, 2], -1.0, 1.0)))
+        return abs(T_kf_base[2, 3]) <= s.slip_max_z_m and tilt <= s.slip_max_tilt_deg
