@@ -517,7 +517,7 @@ class _Run:
             limit = self.s.verify_match_m if reapproaches else self.s.reapproach_m
             if v.accepted and moved_m <= limit:
                 if v.point is not None:
-                    self._face(v.point)
+                    self._face(self.world.object_center(self.goal.query, v.point))
                 return True
             if reapproaches < self.s.max_reapproaches and moved_m > self.s.reapproach_m:
                 self.enter("plan", f"the re-query places it {moved_m:.2f} m from the point planned for")
@@ -960,9 +960,10 @@ class _Run:
 
     def _face(self, point: np.ndarray) -> None:
         """Turn in place to face ``point`` (3,) when the heading is more than ``reface_deg`` off: the
-        verification's re-query, made with the close views from the standoff, places the object better
-        than the point the standoff was planned for (a first aid kit's point 0.28 m off left the
-        robot 23 degrees off its centre)."""
+        middle of the object the verification's re-query found (made with the close views from the
+        standoff, it places the object better than the point the standoff was planned for: a first
+        aid kit's point 0.28 m off left the robot 23 degrees off its centre; and the re-query's point
+        is one peak on the object: the end of a whiteboard left it 35 degrees off)."""
         x, y, yaw = self.pose()
         err = math.remainder(math.atan2(point[1] - y, point[0] - x) - yaw, 2 * math.pi)
         if abs(err) <= math.radians(self.s.reface_deg):

@@ -427,6 +427,14 @@ class WorldModel:
                 return np.zeros((height, width), np.float32)
             return lmap.heatmap(text, T_world_cam, K, width, height)
 
+    def object_center(self, text: str, point: np.ndarray) -> np.ndarray:
+        """(3,) map frame: the middle of the object ``text`` found at ``point`` (3,), which is one peak
+        on it (:meth:`mapping.language.query.LanguageMap.extent_center`); ``point`` itself before the
+        field has trained. Training pauses meanwhile, as for :meth:`query`."""
+        with self.mapper.trainer.paused():
+            lmap = self.language_map()
+            return np.asarray(point, np.float64) if lmap is None else lmap.extent_center(text, point)
+
     def save(self, path: Path | str) -> Path:
         """Save the map (Gaussians and the language field) to folder ``path`` (safe while running)."""
         return self.mapper.save(path)

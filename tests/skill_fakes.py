@@ -252,6 +252,7 @@ class FakeWorldModel:
     called with the pose on each occupancy() call (tests reveal map parts or add obstacles there).
     ``view_depth``: the front camera's depth image value (m) for verification (small = occluded).
     ``crops_pending``: stats()'s count of keyframes waiting for their crop pyramid (tests set it).
+    ``object_middle``: object_center()'s answer (a wide object's middle; None: the point itself).
     """
 
     def __init__(
@@ -267,8 +268,10 @@ class FakeWorldModel:
         score_missing: float = 0.3,
         missing_candidate: bool = False,
         view_depth: float = 8.0,
+        object_middle: tuple[float, float, float] | None = None,
     ) -> None:
         self.cfg, self.base, self.torso, self.room = cfg, base, torso, room
+        self.object_middle = object_middle
         self.object_point = None if object_point is None else np.asarray(object_point, float)
         self.visible = visible
         self.score_found, self.score_missing = score_found, score_missing
@@ -324,6 +327,10 @@ class FakeWorldModel:
         self, text: str, T_world_cam: np.ndarray, K: np.ndarray, width: int, height: int
     ) -> np.ndarray:
         return np.zeros((height, width), np.float32)
+
+    def object_center(self, text: str, point: np.ndarray) -> np.ndarray:
+        """``object_middle`` when set (a wide object whose query point is one end of it), else the point."""
+        return np.asarray(point if self.object_middle is None else self.object_middle, float)
 
     def stats(self) -> WorldStats:
         self.frames += 1

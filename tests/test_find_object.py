@@ -603,6 +603,19 @@ def test_a_clock_whose_straight_back_off_is_blocked_is_seen_from_one_side(cfg):
     check_stopped(s.base)
 
 
+def test_the_robot_faces_the_middle_of_a_wide_object_not_the_peak_it_was_found_at(cfg):
+    """A board whose query point is 0.5 m from its middle, sideways: the robot ends facing the middle."""
+    middle = (OBJECT[0] - 0.5 * 0.6, OBJECT[1] - 0.5 * 0.8, OBJECT[2])  # 0.5 m from the point
+    s = Setup(cfg, object_middle=middle)
+    r = s.run()
+    assert r.error_code is ErrorCode.NONE and r.verified, r.message
+    assert any("to face the object" in m for _, _, m in r.events), r.events
+    x, y, yaw = s.base.planar()
+    to_middle = math.atan2(middle[1] - y, middle[0] - x)
+    assert abs(math.remainder(to_middle - yaw, 2 * math.pi)) < math.radians(SETTINGS.reface_deg)
+    np.testing.assert_allclose(r.object_point, OBJECT)  # the reported point is still the query's
+
+
 def test_the_robot_turns_to_face_the_point_the_verification_found(cfg):
     s = Setup(cfg)
     moved: list[np.ndarray] = []

@@ -138,3 +138,26 @@ def test_heatmap_shows_the_object_where_it_projects():
     assert hm.shape == (60, 80) and hm.dtype == np.float32
     assert 0.0 <= hm.min() and hm.max() <= 1.0
     assert hm[30, 40] > 0.8 and hm[2, 2] < 0.2
+
+
+def test_the_extent_centre_of_a_wide_object_is_its_middle_not_its_peak():
+    """A 1.8 m board whose best match is at one end, beside a second red box 0.6 m past its other end
+    with grey floor between: the extent centre is the board's middle, not the peak and not pulled
+    towards the box; the box's own centre is the box's."""
+    rng = np.random.default_rng(4)
+    floor = np.c_[rng.uniform(0, 5, (4000, 2)), np.zeros(4000)]
+    board = np.c_[rng.uniform(1.0, 2.8, 900), np.full(900, 2.0), rng.uniform(0.9, 1.9, 900)]
+    box_c = np.array([3.6, 2.0, 1.4])
+    box = box_c + rng.uniform(-0.15, 0.15, (200, 3))
+    means = np.vstack([floor, board, box])
+    ends = [np.array([x, 2.0, 1.4]) for x in (1.2, 1.6, 2.0, 2.4, 2.8)]
+    regions = [(c, 0.55, "red", 0.8) for c in ends[1:]] + [(ends[0], 0.3, "red", 0.9)]
+    regions.append((box_c, 0.3, "red", 0.8))
+    lmap = make_map(means, regions)
+    res = lmap.query("red")
+    assert res.found and res.point[0] < 1.6  # the peak: the board's best-matching end
+    centre = lmap.extent_center("red", res.point)
+    assert np.linalg.norm(centre[:2] - (1.9, 2.0)) < 0.15, centre
+    assert np.linalg.norm(lmap.extent_center("red", box_c) - box_c) < 0.1
+    far = np.array([4.5, 4.5, 0.0])  # floor only: nothing qualifies, the point itself
+    np.testing.assert_allclose(lmap.extent_center("red", far), far)

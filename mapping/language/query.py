@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse
+import scipy.sparse.csgraph
 import torch
 from scipy.spatial import cKDTree
 
@@ -51,6 +52,8 @@ class QueryConfig:
     scale_subsample: int = 8  # the scale is picked on every this-many-th Gaussian
     max_per_tile: int = 128  # heatmap rasterization
     text_cache: int = 64
+    extent_radius_m: float = 1.5  # extent_center: how far from the point the object may reach
+    extent_ratio: float = 0.8  # extent_center: members' smoothed relevancy, relative to the point's
 
     def __post_init__(self) -> None:
         for name in (
@@ -66,6 +69,11 @@ class QueryConfig:
         if self.candidate_radius_m <= 0:
             raise ValueError(
                 f"QueryConfig.candidate_radius_m must be positive, got {self.candidate_radius_m}"
+            )
+        if self.extent_radius_m <= 0 or not 0 < self.extent_ratio <= 1:
+            raise ValueError(
+                "QueryConfig.extent_radius_m must be positive and extent_ratio in (0, 1], got "
+                f"{self.extent_radius_m} and {self.extent_ratio}"
             )
 
 
@@ -278,6 +286,35 @@ class LanguageMap:
             relevancy=rel.numpy().astype(np.float32),
             latency_ms=(time.perf_counter() - t0) * 1000.0,
         )
+
+    @torch.no_grad()
+    def extent_center(self, text: str, point: np.ndarray) -> np.ndarray:
+        """(3,) map frame: the middle of the object ``text`` found at ``point`` (3,), where a query's
+        point is one peak on it (one end of a 1.8 m whiteboard: facing it from 0.4 m left the robot
+        35 degrees off the board's centre). The object is the Gaussians within ``extent_radius_m``
+        whose neighbour-smoothed relevancy reaches the found threshold and ``extent_ratio`` times the
+        best within ``candidate_radius_m`` of the point, connected to that best one through
+        neighbours that qualify too (a white mug beside a blue one stays apart: the counter between
+        them does not qualify); their mean. ``point`` itself when none qualifies there."""
+        p = np.asarray(point, np.float64).reshape(3)
+        rel, _ = self._cached_relevancy(text)
+        smooth = self.smoother @ rel.numpy()
+        near = np.sort(np.asarray(self.tree.query_ball_point(p, self.config.extent_radius_m), np.int64))
+        if near.size == 0:
+            return p
+        d = np.linalg.norm(self.means[near].numpy() - p, axis=1)
+        close = near[d <= self.config.candidate_radius_m]
+        if close.size == 0:
+            return p
+        seed = int(close[np.argmax(smooth[close])])
+        level = max(self.lang.found_threshold, self.config.extent_ratio * float(smooth[seed]))
+        if smooth[seed] < level:
+            return p
+        members = near[smooth[near] >= level]
+        graph = self.smoother[members][:, members]
+        _, labels = scipy.sparse.csgraph.connected_components(graph, directed=False)
+        obj = members[labels == labels[np.searchsorted(members, seed)]]
+        return self.means[obj].numpy().astype(np.float64).mean(axis=0)
 
     @torch.no_grad()
     def heatmap(
