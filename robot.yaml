@@ -117,6 +117,9 @@ navigation:
   path_clearance_m: 0.10       # plans keep this much beyond the footprint from mapped obstacles where the room
                                # allows (a path at exactly the footprint radius scraped a dining chair, which
                                # turned the base 15 deg unseen by the wheels); tighter gaps: the footprint alone
+  footprint_padding_m: 0.05    # obstacles are inflated by the footprint plus this: mapped furniture edges lie
+                               # a few cm inside the real ones (edge seeds, 5 cm cells), and a standoff at the
+                               # bare footprint's edge left the base touching a dining table for 69 s
   blind_radius_m: 1.2          # floor this near the robot is below every camera's view: plans may cross it
   frontier_min_cells: 15       # frontier clusters smaller than this (0.75 m at 5 cm) are not worth a stop
   follower:                    # regulated pure pursuit; the base driver enforces base.* limits below it

@@ -229,6 +229,7 @@ class Navigation(_Strict):
     standoff_extra_m: NonNegFloat
     standoff_clearance_m: NonNegFloat
     path_clearance_m: NonNegFloat
+    footprint_padding_m: NonNegFloat
     min_opacity: Annotated[float, Field(ge=0, le=1)]
     extent_sigma: PosFloat
     floor_max_z_m: NonNegFloat
@@ -336,6 +337,12 @@ class RobotConfig(_Strict):
                 f"base.max_angular_velocity ({self.base.max_angular_velocity})"
             )
         return self
+
+    @property
+    def inflation_radius_m(self) -> float:
+        """Radius (m) mapped obstacles are inflated by for planning: the footprint plus
+        ``navigation.footprint_padding_m`` (Nav2's footprint_padding)."""
+        return self.base.footprint_radius_m + self.navigation.footprint_padding_m
 
     @property
     def camera_names(self) -> list[str]:

@@ -1167,7 +1167,7 @@ def drive_to(
 
     def blocked(remaining: np.ndarray) -> bool:
         raw, inflated = world.occupancy()
-        return path_blocked(raw, inflated, remaining, world.base_pose(), radius)
+        return path_blocked(raw, inflated, remaining, world.base_pose(), world.cfg.inflation_radius_m)
 
     for attempt in range(max_replans + 1):
         if cancel.is_set():

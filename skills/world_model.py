@@ -310,7 +310,7 @@ class WorldModel:
         trail = self.trajectory()
         bounds = None if len(snap.means) or len(trail) else (-1.0, -1.0, 1.0, 1.0)
         raw = grid_from_gaussians(snap, self.cfg.navigation, free_xy=trail, bounds=bounds)
-        inflated = raw.inflate(self.cfg.base.footprint_radius_m)
+        inflated = raw.inflate(self.cfg.inflation_radius_m)
         with self._grid_lock:
             if self._grids is None or self._grids[0] <= t0:
                 self._grids = (t0, raw, inflated)

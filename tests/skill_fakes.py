@@ -307,7 +307,7 @@ class FakeWorldModel:
         if self.on_pose is not None:
             self.on_pose(self.base.planar())
         raw = self.room.raw()
-        return raw, raw.inflate(self.cfg.base.footprint_radius_m)
+        return raw, raw.inflate(self.cfg.inflation_radius_m)
 
     def query(self, text: str) -> FakeQuery:
         self.queries.append(text)

@@ -10,6 +10,7 @@ import threading
 import time
 from dataclasses import replace
 
+import cv2
 import numpy as np
 import pytest
 from skill_fakes import FakeBase, FakeRig, FakeTorso, FakeWorldModel, Room, check_stopped, fast_cfg
@@ -995,6 +996,13 @@ def test_world_model_maps_online_and_serves_the_skill(robot_cfg, tmp_path):
         here = np.array([[bx, by]])
         assert raw.values_at(here)[0] == 0  # where the robot has been is free
         assert inflated.shape == raw.shape
+        # Planning keeps the padded footprint off mapped obstacles: the cells just beyond the bare
+        # footprint's reach (mapped edges lie a few cm inside the real ones) are occupied too.
+        free = (raw.data != OCCUPIED).astype(np.uint8)
+        away = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * raw.resolution
+        rim = (raw.data == FREE) & (away > robot_cfg.base.footprint_radius_m + 1e-3)
+        rim &= away < robot_cfg.inflation_radius_m - 1e-3
+        assert rim.any() and (inflated.data[rim] == OCCUPIED).all()
         q = world.query("red")
         assert q.query == "red" and (q.found is False or q.point is not None)
         # Standing still for training: captures slow to still_capture_hz, the field takes several
