@@ -208,6 +208,7 @@ class _Sampler:
         self.obj_class = np.array([idx[object_key(o)] for o in scene.objects], np.int64)
         self.region_class = np.array([idx[f"background:{r}"] for r in REGION_TEXTS], np.int64)
         self.generic_class = idx[GENERIC_KEY]
+        self.queried = set(REQUIRED_OBJECTS.get(scene.name, []))
         self.scene, self.rng = scene, rng
 
     def label(
@@ -234,9 +235,15 @@ class _Sampler:
         H, W = seg.shape
         rng = self.rng
         counts_all = np.bincount(seg[seg >= 0], minlength=len(self.scene.objects))
-        boxes = list(boxes_2d(seg, self.scene, MIN_OBJECT_PIXELS).values())
-        if len(boxes) > max_objects:  # crowded views (store shelves) would otherwise dominate the data
-            boxes = [boxes[i] for i in rng.choice(len(boxes), max_objects, replace=False)]
+        found = boxes_2d(seg, self.scene, MIN_OBJECT_PIXELS)
+        if len(found) > max_objects:  # crowded views (store shelves) would otherwise dominate the data
+            # The queried objects first: a shelf view shows 10-30 items, and at random the ones a
+            # query names were cut from most of them (grocery: 129 held-out crops of them, kitchen 1,050).
+            names = list(found)
+            order = rng.permutation(len(names))
+            order = sorted(order, key=lambda i: names[i] not in self.queried)  # stable: random within
+            found = {names[i]: found[names[i]] for i in order[:max_objects]}
+        boxes = list(found.values())
         squares: list[tuple[int, int, int]] = []
         for u0, v0, u1, v1 in boxes:
             extent = max(u1 - u0 + 1, v1 - v0 + 1)
