@@ -12,6 +12,7 @@ Exceptions (e.g. :class:`hardware.errors.HardwareFault`) are re-raised in the ca
 
 from __future__ import annotations
 
+import gc
 import multiprocessing as mp
 import os
 import threading
@@ -234,6 +235,12 @@ def _serve(
     except BaseException as e:
         ctl.send((False, e))
         return
+    # The start-up heap (torch and the rest of the parent's main module, which spawn imports here too,
+    # MuJoCo, canopen, the emulators) stays out of the cyclic collector: a full collection scanning
+    # it stopped every thread of this process, and the drives' control loop missed cycles by 136-182
+    # ms (18-24 ms frozen; benchmarks/bench_sim_loop.py), near the drives' 220 ms RPDO deadline: 3 of
+    # 4 evaluation runs of session 17 ended on a spurious heartbeat or RPDO-deadline fault.
+    gc.freeze()
     ctl.send((True, list(session.rig.camera_names)))
     done = threading.Event()
     targets = {"session": session, "base": session.base, "torso": session.torso, "rig": session.rig}
