@@ -11,7 +11,7 @@ from sim.scene import REQUIRED_OBJECTS, load_scene
 
 def test_a_crowded_view_keeps_the_queried_objects() -> None:
     """A store shelf shows far more items than a view's crop budget (``max_objects``); the queried
-    objects must not be cut at random (at random, 2 of 12 objects keep both in 1 view of 66)."""
+    objects must not be cut at random (a random 3 of these 12 keep both queried ones in 1 view of 22)."""
     scene = load_scene("grocery")
     classes = build_classes([scene])
     names = [o.name for o in scene.objects]
@@ -26,7 +26,7 @@ def test_a_crowded_view_keeps_the_queried_objects() -> None:
     reg = np.full((H, W), -1, np.int32)
     for seed in range(5):
         sampler = _Sampler(classes, scene, np.random.default_rng(seed))
-        _, labels, generic, objects = sampler.sample(rgb, seg, reg, 8, 0, 3, INPUT_SIZE)
+        _, _, generic, objects = sampler.sample(rgb, seg, reg, 8, 0, 3, INPUT_SIZE)
         kept = {o for o, g in zip(objects, generic, strict=True) if not g}
         assert set(queried) <= kept, f"seed {seed}: kept {sorted(kept)}"
         assert len(kept) <= 3
