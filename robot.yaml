@@ -91,6 +91,10 @@ language:
   clip_path: null              # or a local folder with the CLIP weights; wins over clip_model
   compact_weights: null        # null: the weights bundled with the project
   crop_pyramid: {n_scales: 7, min_scale: 0.10, max_scale: 0.45}   # fractions of the image height (LEGS)
+  pyramid_keyframe:            # training views that also embed a crop pyramid (~0.3 s of CPU per view and
+    min_translation_m: 0.30    # camera): moved or turned this much from the last that did, or overlapping
+    min_rotation_deg: 20.0     # it this little; a GPU can afford mapping.keyframe's policy here
+    max_overlap: 0.60
   negatives: [object, things, stuff, texture]                       # LERF canonical negatives
   query_scales: 30             # scale search: linspace(0, max_query_scale, query_scales)
   max_query_scale: 1.5

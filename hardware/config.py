@@ -273,6 +273,7 @@ class Language(_Strict):
     clip_path: str | None
     compact_weights: str | None
     crop_pyramid: CropPyramid
+    pyramid_keyframe: KeyframePolicy  # which training views embed a crop pyramid (against the last that did)
     negatives: Annotated[list[str], Field(min_length=1)]
     query_scales: Annotated[int, Field(ge=1)]
     max_query_scale: PosFloat

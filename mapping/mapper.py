@@ -38,7 +38,7 @@ from mapping.language.trainer import LanguageTrainer
 from mapping.map_io import save_map
 from mapping.splat.model import GaussianSnapshot
 from mapping.splat.trainer import Trainer, TrainerConfig, downscale_frame
-from mapping.tracking import KeyframeSelector, Tracker, TrackResult, estimate_overlap
+from mapping.tracking import Tracker, TrackResult, ViewGate
 from mapping.tracking_log import TrackRecord, write_tracking_csv
 
 
@@ -122,9 +122,9 @@ class Mapper:
         self._stamps: dict[int, float] = {}  # backend keyframe -> capture stamp
         self._log: list[TrackRecord] = []  # the tracking log (mapping.tracking_log), under _log_lock
         self._log_lock = threading.Lock()
-        self._training_policy = KeyframeSelector(cfg.mapping.keyframe)
-        # T_world_cam (4, 4), depth (H, W) and K (3, 3) of the tracking camera at the last training view
-        self._last_training_view: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        # Tracking-camera views: which tracker keyframes train the splat, which of those embed crops.
+        self._training_gate = ViewGate(cfg.mapping.keyframe)
+        self._pyramid_gate = ViewGate(cfg.language.pyramid_keyframe)
         # base_pose() state, guarded by _pose_lock: last tracked T_world_base and its wheel pose, the
         # latest wheel pose, and the correction (optimized @ inv(tracked)) of the newest keyframe.
         self._pose_lock = threading.Lock()
@@ -165,9 +165,21 @@ class Mapper:
         self._stamps[self.backend.num_keyframes] = rig.stamp
         kf = self.backend.add_keyframe(result, rig, T_odom_base)
         self._append_log(TrackRecord.of(result, T_odom_base, kf))
-        if not self._is_training_view(result, rig):
+        cam = self.tracker.camera
+        view = (
+            result.T_world_cam[cam],
+            np.where(np.isfinite(rig.frames[cam].depth), rig.frames[cam].depth, 0.0),
+            np.asarray(rig.frames[cam].K, float),
+        )
+        # The tracker makes extra keyframes as tracking references (retries, PnP, new segments: most
+        # frames of a fast turn); training on each would add views faster than the trainer can seed
+        # them without adding information.
+        if not self._training_gate.admit(*view):
             self._trainer_ids[kf] = {}
             return MapperEvent(result, kf, {})
+        # A crop pyramid costs more CPU than a splat step (~0.2-0.4 s per view on 2 cores) and views a
+        # keyframe step apart give nearly the same crops: embed only views the coarser policy passes.
+        embed = self.language is not None and self._pyramid_gate.admit(*view)
         # The backend has already notified this keyframe's optimized poses (before the trainer had it).
         optimized = self._latest.get(kf, {})
         ids: dict[str, int] = {}
@@ -178,7 +190,7 @@ class Mapper:
             rgb, depth, K = self._training_images(frame)
             T_world_cam = optimized.get(name, result.T_world_cam[name])
             ids[name] = self.trainer.add_keyframe(rgb, depth, K, T_world_cam)
-            if self.language is not None:
+            if embed:
                 self.language.add_keyframe(ids[name], frame.rgb)
         self._trainer_ids[kf] = ids
         return MapperEvent(result, kf, ids)
@@ -191,23 +203,6 @@ class Mapper:
         """Every tracked capture so far, oldest first (:mod:`mapping.tracking_log`)."""
         with self._log_lock:
             return list(self._log)
-
-    def _is_training_view(self, result: TrackResult, rig: RigFrames) -> bool:
-        """Whether a tracker keyframe also trains the splat: the robot.yaml keyframe policy applied
-        against the last training keyframe. The tracker makes extra keyframes as tracking references
-        (retries, PnP, new segments: most frames of a fast turn); training on each would add views
-        faster than the trainer can seed them without adding information."""
-        cam = self.tracker.camera
-        T = result.T_world_cam[cam]
-        depth = np.where(np.isfinite(rig.frames[cam].depth), rig.frames[cam].depth, 0.0)
-        last = self._last_training_view
-        if last is not None:
-            T_last_cur = np.linalg.inv(last[0]) @ T
-            overlap = estimate_overlap(last[1], last[2], np.linalg.inv(T_last_cur))
-            if not self._training_policy.decide(T_last_cur, overlap).is_keyframe:
-                return False
-        self._last_training_view = (T, depth, np.asarray(rig.frames[cam].K, float))
-        return True
 
     def _training_images(self, frame: CameraFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(rgb (h, w, 3) uint8, depth (h, w) float32 m with 0 for invalid, K (3, 3)) at training size."""

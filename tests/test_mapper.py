@@ -19,6 +19,7 @@ from hardware.interfaces import CameraFrame, Odometry, RigFrames
 from mapping import cli as map_cli
 from mapping.map_io import load_map
 from mapping.mapper import Mapper
+from mapping.tracking.keyframes import rotation_deg
 
 REPO = Path(__file__).resolve().parent.parent
 CAMERAS = ["front", "left"]
@@ -84,6 +85,32 @@ def test_keyframes_reach_trainer_with_tracker_poses(mapped):
             seen.add(tid)
     assert len(seen) == s.trainer_keyframes
     assert mapper.trainer_keyframe_ids() == {e.backend_keyframe: e.trainer_keyframes for e in kf_events}
+
+
+def test_crop_pyramids_only_for_training_views_the_coarser_policy_passes(mapped, robot_cfg):
+    mapper, events, rigs = mapped
+    mapper.language.pyramid.wait()
+    embedded = set(mapper.language.pyramid.ready_ids())
+    policy = robot_cfg.language.pyramid_keyframe
+    cam = mapper.tracker.camera
+    last, n_views = None, 0
+    for e in events:
+        if not e.trainer_keyframes:
+            continue
+        n_views += 1
+        ids = set(e.trainer_keyframes.values())
+        T = e.track.T_world_cam[cam]
+        if not ids & embedded:
+            # Left out: still close to the last embedded view (the bag's short drive keeps overlap high).
+            T_last_cur = np.linalg.inv(last) @ T
+            assert np.linalg.norm(T_last_cur[:3, 3]) < policy.min_translation_m
+            assert rotation_deg(T_last_cur[:3, :3]) < policy.min_rotation_deg
+            continue
+        assert ids <= embedded  # every camera of an embedded view, or none
+        last = T
+    # The first view embeds; the gate left some out on this bag (views ~0.1 m apart), not all.
+    assert 2 <= len(embedded) // len(CAMERAS) < n_views
+    assert len(embedded) % len(CAMERAS) == 0
 
 
 def test_backend_pose_update_moves_trainer_keyframes(mapped):

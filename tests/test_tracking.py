@@ -12,7 +12,7 @@ from hardware.config import KeyframePolicy, rpy_to_matrix
 from hardware.interfaces import CameraFrame, Odometry, RigFrames
 from mapping.datasets import SevenScenesSequence
 from mapping.metrics import ate, pose_alignment, rpe, umeyama
-from mapping.tracking import KeyframeSelector, RgbdOdometry, Tracker, estimate_overlap
+from mapping.tracking import KeyframeSelector, RgbdOdometry, Tracker, ViewGate, estimate_overlap
 from mapping.tracking.keyframes import rotation_deg
 
 H, W = 120, 160
@@ -100,6 +100,19 @@ def test_keyframe_policy_triggers_on_translation_rotation_and_overlap():
     d = sel.decide(turned, overlap=0.95)
     assert d.reason == "rotation" and d.rotation_deg == pytest.approx(11.0)
     assert sel.decide(small, overlap=0.80).reason == "overlap"
+
+
+def test_view_gate_measures_from_the_last_view_it_admitted():
+    gate = ViewGate(KeyframePolicy(min_translation_m=0.30, min_rotation_deg=20.0, max_overlap=0.6))
+    T0 = pose()
+    _, depth = render_room(T0)
+    assert gate.admit(T0, depth, K_SYN)  # the first view always passes
+    # Steps of 0.12 m sideways: each is under the policy, but they add up from the last admitted view.
+    steps = [pose(xyz=(0.0, 0.12 * i, 1.2)) for i in (1, 2, 3, 4, 5)]
+    passed = [gate.admit(T, render_room(T)[1], K_SYN) for T in steps]
+    assert passed == [False, False, True, False, False]
+    # A 25 deg pan where the last admitted view was (0.36 m) passes on rotation alone.
+    assert gate.admit(pose(xyz=(0.0, 0.36, 1.2), rpy=(0.0, 0.0, np.radians(25.0))), depth, K_SYN)
 
 
 def test_overlap_by_depth_reprojection():

@@ -93,3 +93,25 @@ class KeyframeSelector:
         elif overlap <= self.policy.max_overlap:
             reason = "overlap"
         return KeyframeDecision(reason is not None, reason, t, r, overlap)
+
+
+class ViewGate:
+    """Admits a camera view when the policy says it differs enough from the last admitted one (the
+    first always passes): which tracker keyframes train the splat, which of those embed a crop pyramid."""
+
+    def __init__(self, policy: KeyframePolicyConfig) -> None:
+        self.selector = KeyframeSelector(policy)
+        # T_world_cam (4, 4), depth (H, W, m, 0 = invalid) and K (3, 3) of the last admitted view
+        self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def admit(self, T_world_cam: np.ndarray, depth: np.ndarray, K: np.ndarray) -> bool:
+        """Whether the view at ``T_world_cam`` (4, 4) with ``depth`` (H, W, m) and ``K`` (3, 3) passes;
+        a view that passes becomes the reference for the next."""
+        if self._last is not None:
+            T_last, depth_last, K_last = self._last
+            T_last_cur = np.linalg.inv(T_last) @ T_world_cam
+            overlap = estimate_overlap(depth_last, K_last, np.linalg.inv(T_last_cur))
+            if not self.selector.decide(T_last_cur, overlap).is_keyframe:
+                return False
+        self._last = (T_world_cam, depth, K)
+        return True
