@@ -1,6 +1,8 @@
 """Backend speed and accuracy: iSAM2 update time up to 1,000 keyframe poses, global BA time for 150
-keyframes (synthetic landmarks), and the tracking camera's ATE on 7-Scenes redkitchen (320x240, every
-second frame) for the tracker alone, tracker + pose graph, and tracker + pose graph + global BA.
+keyframes (synthetic landmarks; solved here and in the BA worker process, each with the longest stall
+a 1 ms ticker thread beside it saw: what the drives' threads of a robot process would see), and the
+tracking camera's ATE on 7-Scenes redkitchen (320x240, every second frame) for the tracker alone,
+tracker + pose graph, and tracker + pose graph + global BA.
 
 Run as ``python benchmarks/bench_backend.py`` or ``pytest benchmarks/bench_backend.py -m slow -s``;
 ``python benchmarks/bench_backend.py --recording REC`` (a ``legs sim record`` folder) measures the same
@@ -13,7 +15,9 @@ import argparse
 import json
 import os
 import platform
+import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import gtsam
@@ -23,6 +27,7 @@ import pytest
 from hardware.config import load_robot_config
 from hardware.interfaces import Odometry, RigFrames
 from mapping.backend import Backend, LoopClosureSettings, Observation, PoseGraph, bundle_adjust
+from mapping.backend.bundle_adjustment import solve_in_worker
 from mapping.datasets import SevenScenesSequence
 from mapping.metrics import ate
 from mapping.tracking import Tracker
@@ -81,9 +86,32 @@ def isam2_scaling(n: int = 1000, lap: int = 250, closure_every: int = 25, seed: 
     }
 
 
-def ba_150(n: int = 150, n_points: int = 3000, seed: int = 1) -> dict:
+def longest_stall_s(fn: Callable[[], object]) -> tuple[object, float]:
+    """(fn(), the longest gap (s) between the wake-ups of a thread sleeping 1 ms while fn ran)."""
+    gaps, done = [0.0], threading.Event()
+
+    def tick() -> None:
+        last = time.perf_counter()
+        while not done.is_set():
+            time.sleep(0.001)
+            now = time.perf_counter()
+            gaps.append(now - last)
+            last = now
+
+    t = threading.Thread(target=tick, daemon=True)
+    t.start()
+    try:
+        out = fn()
+    finally:
+        done.set()
+        t.join()
+    return out, max(gaps)
+
+
+def ba_150(n: int = 150, n_points: int = 3000, seed: int = 1, solver: Callable = bundle_adjust) -> dict:
     """Global BA over ``n`` keyframes driving a 3 m circle inside a 10 x 10 m room whose walls carry
-    ``n_points`` landmarks; 0.5 px pixel noise, noisy VO factors, landmarks seeded 5 cm off."""
+    ``n_points`` landmarks; 0.5 px pixel noise, noisy VO factors, landmarks seeded 5 cm off; solved by
+    ``solver`` (:func:`bundle_adjust` or :func:`solve_in_worker`)."""
     rng = np.random.default_rng(seed)
     K = np.array([[300.0, 0, 160], [0, 300.0, 120], [0, 0, 1]])
     T_base_cam = np.eye(4)
@@ -117,7 +145,9 @@ def ba_150(n: int = 150, n_points: int = 3000, seed: int = 1) -> dict:
     seen_ids = {o.landmark for o in obs}
     landmarks = {j: pts[j] + rng.normal(0, 0.05, 3) for j in seen_ids}
     cams = {k: (K, T_base_cam) for k in range(n)}
-    res = bundle_adjust(g.factor_graph(), g.poses(), cams, obs, landmarks)
+    t0 = time.perf_counter()
+    res, stall = longest_stall_s(lambda: solver(g.factor_graph(), g.poses(), cams, obs, landmarks))
+    wall = time.perf_counter() - t0
 
     def pose_err(poses: dict[int, np.ndarray]) -> float:
         return float(np.mean([np.linalg.norm(poses[k][:3, 3] - truth[k][:3, 3]) for k in range(n)]))
@@ -127,6 +157,8 @@ def ba_150(n: int = 150, n_points: int = 3000, seed: int = 1) -> dict:
         "landmarks": len(landmarks),
         "observations": res.n_observations,
         "ba_time_s": res.time_s,
+        "wall_s": wall,
+        "longest_thread_stall_ms": 1000 * stall,
         "lm_iterations": res.iterations,
         "reprojection_rmse_px": [res.rmse_before_px, res.rmse_after_px],
         "mean_position_error_m": [pose_err(noisy), pose_err(res.poses)],
@@ -221,7 +253,13 @@ def sim_recording(rec: Path) -> dict:
 
 
 def run() -> dict:
-    report = {"machine": machine(), "isam2": isam2_scaling(), "ba": ba_150()}
+    solve_in_worker(gtsam.NonlinearFactorGraph(), {}, {}, [], {})  # start the worker: not timed
+    report = {
+        "machine": machine(),
+        "isam2": isam2_scaling(),
+        "ba": ba_150(),
+        "ba_in_worker": ba_150(solver=solve_in_worker),
+    }
     if SEVEN_SCENES.is_dir():
         report["seven_scenes"] = seven_scenes()
     return report

@@ -3,6 +3,8 @@ verification, bundle adjustment, listeners, and the tracker + backend on 7-Scene
 
 from __future__ import annotations
 
+import dataclasses
+
 import gtsam
 import numpy as np
 import pytest
@@ -21,6 +23,7 @@ from mapping.backend import (
     reprojection_rmse,
     verify,
 )
+from mapping.backend.bundle_adjustment import solve_in_worker
 from mapping.datasets import SevenScenesSequence
 from mapping.metrics import ate
 from mapping.tracking import Tracker
@@ -161,7 +164,8 @@ def test_detector_finds_only_keyframes_far_enough_back():
 
 
 # --- bundle adjustment -------------------------------------------------------------------------
-def test_bundle_adjustment_reduces_pose_error_and_reprojection_rmse():
+def small_ba_problem():
+    """(pose graph, cameras, observations, landmarks, true poses, noisy poses): 12 keyframes, 300 points."""
     rng = np.random.default_rng(3)
     K = np.array([[300.0, 0, 160], [0, 300.0, 120], [0, 0, 1]])
     T_base_cam = np.eye(4)
@@ -192,6 +196,11 @@ def test_bundle_adjustment_reduces_pose_error_and_reprojection_rmse():
             g.add_odometry(k - 1, k, np.linalg.inv(noisy[k - 1]) @ noisy[k], "vo")
     g.update()
     landmarks = {j: pts[j] + rng.normal(0, 0.05, 3) for j in {o.landmark for o in obs}}
+    return g, cams, obs, landmarks, truth, noisy
+
+
+def test_bundle_adjustment_reduces_pose_error_and_reprojection_rmse():
+    g, cams, obs, landmarks, truth, noisy = small_ba_problem()
     res = bundle_adjust(g.factor_graph(), g.poses(), cams, obs, landmarks)
 
     def pose_err(poses):
@@ -205,6 +214,32 @@ def test_bundle_adjustment_reduces_pose_error_and_reprojection_rmse():
     assert pose_err(res.poses) < 0.5 * pose_err(noisy)  # scale comes only from the odometry factors
     assert res.rmse_after_px < 1.0 < res.rmse_before_px
     assert reprojection_rmse(res.poses, res.landmarks, cams, obs) == pytest.approx(res.rmse_after_px)
+
+
+def test_bundle_adjustment_in_the_worker_process_matches_in_process():
+    """The worker gets the same problem (observations as arrays, octaves included) and the same answer."""
+    g, cams, obs, landmarks, _, _ = small_ba_problem()
+    obs = [dataclasses.replace(o, octave=o.landmark % 3) for o in obs]
+    here = bundle_adjust(g.factor_graph(), g.poses(), cams, obs, landmarks)
+    there = solve_in_worker(g.factor_graph(), g.poses(), cams, obs, landmarks)
+    assert there.iterations == here.iterations and there.n_observations == here.n_observations
+    for k, T in here.poses.items():
+        np.testing.assert_allclose(there.poses[k], T, atol=1e-9)
+    assert there.rmse_after_px == pytest.approx(here.rmse_after_px)
+
+
+def test_a_dead_bundle_adjustment_worker_raises_and_the_next_solve_starts_another():
+    import mapping.backend.bundle_adjustment as ba
+
+    g, cams, obs, landmarks, _, _ = small_ba_problem()
+    solve_in_worker(g.factor_graph(), g.poses(), cams, obs, landmarks)  # the worker is up
+    for proc in list(ba._worker._processes.values()):
+        proc.kill()
+        proc.join()
+    with pytest.raises(RuntimeError, match="worker process died; the pose graph is unchanged"):
+        solve_in_worker(g.factor_graph(), g.poses(), cams, obs, landmarks)
+    res = solve_in_worker(g.factor_graph(), g.poses(), cams, obs, landmarks)
+    assert res.rmse_after_px < 1.0
 
 
 def test_bundle_adjustment_trusts_coarse_pyramid_features_less():
@@ -328,6 +363,30 @@ def test_bundle_adjustment_switch(robot_cfg, enabled):
     assert be.num_keyframes == 4 and len(be.poses()) == 4
     assert len(be.ba_results) == (2 if enabled else 0)
     np.testing.assert_allclose(be.tracked_pose(3), res.T_world_base)
+
+
+def test_a_periodic_ba_lost_to_a_dead_worker_leaves_the_pose_graph_and_mapping_going(robot_cfg, monkeypatch):
+    from test_tracking import planar as base_pose
+    from test_tracking import rig
+
+    import mapping.backend.backend as backend_module
+    from mapping.backend.bundle_adjustment import WorkerDied
+
+    def died(*args, **kwargs):
+        raise WorkerDied("the bundle-adjustment worker process died; the pose graph is unchanged")
+
+    monkeypatch.setattr(backend_module, "global_bundle_adjustment", died)
+    tr = Tracker(robot_cfg)
+    be = Backend(robot_cfg, ba_every_n_keyframes=2)
+    for i in range(3):
+        frames = rig(robot_cfg, 0.1 * i, base_pose(0.12 * i))
+        be.add_keyframe(tr.track(frames), frames)
+        if i == 1:
+            before = be.poses()
+    assert be.num_keyframes == 3 and not be.ba_results
+    assert len(be.ba_failures) == 1 and be.ba_failures[0].startswith("keyframe 1: ")
+    for k, T in before.items():  # the BA's keyframe kept the pose graph's estimate
+        np.testing.assert_allclose(be.poses()[k], T, atol=1e-6)
 
 
 def test_a_wheel_slip_keyframe_gets_no_wheel_factor(robot_cfg):

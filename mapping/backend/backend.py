@@ -10,6 +10,7 @@ estimate. Listeners get every keyframe's T_world_base and T_world_cam per rig ca
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -21,11 +22,14 @@ from hardware.interfaces import RigFrames
 from mapping.backend.bundle_adjustment import (
     BundleAdjustmentResult,
     BundleAdjustmentSettings,
+    WorkerDied,
     global_bundle_adjustment,
 )
 from mapping.backend.loop_closure import LoopClosure, LoopClosureDetector, LoopClosureSettings
 from mapping.backend.pose_graph import OdometryNoise, PoseGraph
 from mapping.tracking import TrackResult
+
+_log = logging.getLogger(__name__)
 
 CameraListener = Callable[[dict[int, dict[str, np.ndarray]]], None]
 
@@ -74,6 +78,7 @@ class Backend:
             raise ValueError(f"ba_every_n_keyframes must be >= 1, got {self.ba_every}")
         self.loop_closures: list[LoopClosure] = []
         self.ba_results: list[BundleAdjustmentResult] = []
+        self.ba_failures: list[str] = []  # periodic BAs lost to a dead worker (the map went on without)
         self._kf: dict[int, _KeyframeInfo] = {}
         self._T_base_cam: dict[int, np.ndarray] = {}
         self._camera_listeners: list[CameraListener] = []
@@ -115,7 +120,11 @@ class Backend:
             self.graph.update(extra_iterations=2)
         self.loop_closures.extend(accepted)
         if self.bundle_adjustment and (kf + 1) % self.ba_every == 0:
-            self.run_bundle_adjustment()
+            try:
+                self.run_bundle_adjustment()
+            except WorkerDied as exc:  # mapping goes on with the pose graph's estimate; the next BA retries
+                self.ba_failures.append(f"keyframe {kf}: {exc}")
+                _log.warning("global BA at keyframe %d skipped: %s", kf, exc)
         return kf
 
     @property

@@ -7,11 +7,20 @@ first observation through the current pose estimate. The problem is every pose-g
 T_base_cam) behind a Huber kernel, solved with Levenberg-Marquardt. An observation's pixel sigma grows
 with the ORB pyramid level its feature was found at (ORB-SLAM's weighting): on the simulated kitchen
 this took the BA's ATE from 2.26 to 1.83 cm (the features found at coarse levels are the least exact).
+
+:func:`global_bundle_adjustment` solves in a worker process (:func:`solve_in_worker`): GTSAM's
+optimizer holds the interpreter lock for the whole solve (a 1 ms ticker thread beside a 150-keyframe
+BA saw a 2.6 s gap), and a robot process runs its drives' command and heartbeat threads beside the
+mapper: they would stop for that long and the drives fault (RPDO deadline 220 ms, heartbeat 300 ms).
 """
 
 from __future__ import annotations
 
+import multiprocessing as mp
+import threading
 import time
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 
 import gtsam
@@ -153,6 +162,65 @@ def bundle_adjust(
     )
 
 
+def _solve_arrays(
+    factors: gtsam.NonlinearFactorGraph,
+    poses: dict[int, np.ndarray],
+    cameras: dict[int, tuple[np.ndarray, np.ndarray]],
+    obs: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    landmarks: dict[int, np.ndarray],
+    settings: BundleAdjustmentSettings,
+) -> BundleAdjustmentResult:
+    """:func:`bundle_adjust` with the observations as arrays (keyframe (N,), landmark (N,), uv (N, 2),
+    octave (N,)): one buffer each to pickle instead of N objects."""
+    kf, lm, uv, octave = obs
+    observations = [
+        Observation(int(k), int(j), uv[i], int(o))
+        for i, (k, j, o) in enumerate(zip(kf, lm, octave, strict=True))
+    ]
+    return bundle_adjust(factors, poses, cameras, observations, landmarks, settings)
+
+
+class WorkerDied(RuntimeError):
+    """The BA worker process ended during a solve (killed, out of memory); nothing was changed."""
+
+
+_worker: ProcessPoolExecutor | None = None
+_worker_lock = threading.Lock()
+
+
+def solve_in_worker(
+    factors: gtsam.NonlinearFactorGraph,
+    poses: dict[int, np.ndarray],
+    cameras: dict[int, tuple[np.ndarray, np.ndarray]],
+    observations: list[Observation],
+    landmarks: dict[int, np.ndarray],
+    settings: BundleAdjustmentSettings | None = None,
+) -> BundleAdjustmentResult:
+    """:func:`bundle_adjust` in this process's BA worker process (started at the first call; spawned,
+    so it shares no threads or locks with this one); the calling thread waits without the interpreter
+    lock. A worker that died raises :class:`WorkerDied` (the next call starts a new one)."""
+    global _worker
+    obs = (
+        np.array([o.keyframe for o in observations], np.int64),
+        np.array([o.landmark for o in observations], np.int64),
+        np.array([o.uv for o in observations], np.float64).reshape(-1, 2),
+        np.array([o.octave for o in observations], np.int64),
+    )
+    with _worker_lock:
+        if _worker is None:
+            _worker = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"))
+        pool = _worker
+    try:
+        return pool.submit(
+            _solve_arrays, factors, poses, cameras, obs, landmarks, settings or BundleAdjustmentSettings()
+        ).result()
+    except BrokenProcessPool as exc:
+        with _worker_lock:
+            if _worker is pool:
+                _worker = None
+        raise WorkerDied("the bundle-adjustment worker process died; the pose graph is unchanged") from exc
+
+
 def build_tracks(
     features: dict[int, KeyframeFeatures],
     T_base_cam: dict[int, np.ndarray],
@@ -230,6 +298,6 @@ def global_bundle_adjustment(
     feats = {k: features[k] for k in graph.keyframe_ids}
     obs, landmarks = build_tracks(feats, T_base_cam, poses, s, verification or LoopClosureSettings())
     cameras = {k: (feats[k].K, T_base_cam[k]) for k in feats}
-    result = bundle_adjust(graph.factor_graph(), poses, cameras, obs, landmarks, s)
+    result = solve_in_worker(graph.factor_graph(), poses, cameras, obs, landmarks, s)
     graph.replace_estimate(result.poses, np.asarray(s.step_sigmas))
     return result
