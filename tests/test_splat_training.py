@@ -151,6 +151,24 @@ def test_trainer_seeds_per_keyframe_and_respects_cap(tmp_path, robot_cfg):
         trainer.add_keyframe(np.zeros((H, W), np.uint8), depth, K, T)
 
 
+def test_trainer_seeds_a_new_view_where_the_map_does_not_explain_it(tmp_path):
+    """The seed weights come from a render at 1/4 size: the second view, shifted 0.4 m right of the
+    first (which the map now explains), still gets its seeds mostly in its new right part."""
+    trainer = Trainer(TrainerConfig(seeds_per_keyframe=200, max_gaussians=5000, max_per_tile=256), tmp_path)
+    assert trainer.config.seed_render_downscale == 4
+    trainer.add_keyframe(*wall_view(0.0, 0.0)[:2], K, wall_view(0.0, 0.0)[2])
+    trainer.train(30)  # the seeds of view 1 grow into a covering map
+    n0 = len(trainer.model)
+    rgb, depth, T = wall_view(0.4, 0.0)
+    trainer.add_keyframe(rgb, depth, K, T)
+    new = trainer.model.means[n0:].detach().numpy()
+    assert len(new) == 200
+    # View 2 sees wall x in [-0.93, 1.73]; view 1 saw [-1.33, 1.33] (W = 80 px, fx = 60, at 2 m).
+    # That part is 15 % of view 2's pixels; measured 0.54-0.57 of the seeds over three RNG seeds (0.44-0.48
+    # with the full-size render).
+    assert np.mean(new[:, 0] > 1.33) > 0.35
+
+
 # Training -----------------------------------------------------------------------------------------
 def test_training_raises_psnr_and_densify_runs(tmp_path):
     trainer = make_trainer(tmp_path, densify_every=50, densify_from=50)

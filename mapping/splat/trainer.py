@@ -58,6 +58,10 @@ class TrainerConfig:
     come from robot.yaml ``mapping`` (see :meth:`from_mapping`)."""
 
     seeds_per_keyframe: int = 500
+    # The seed weights come from a render of the map at 1/this of the keyframe's size: on the CPU the
+    # full-size render was 74 % of seeding (0.36 of 0.49 s per view at 300k Gaussians), and seeding
+    # every new view took the whole training thread while the robot drove.
+    seed_render_downscale: int = 4
     max_gaussians: int = 300_000
     image_downscale: int = 1
     lrs: dict[str, float] = field(default_factory=_default_lrs)
@@ -81,7 +85,8 @@ class TrainerConfig:
     recent_window: float = 5.0  # keyframes over which that boost decays (e-folding)
 
     def __post_init__(self) -> None:
-        positive = ("seeds_per_keyframe", "max_gaussians", "image_downscale", "sh_degree_every")
+        positive = ("seeds_per_keyframe", "seed_render_downscale", "max_gaussians", "image_downscale")
+        positive += ("sh_degree_every",)
         for name in (*positive, "densify_every", "max_per_tile", "cache_size"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"TrainerConfig.{name} must be positive, got {getattr(self, name)}")
@@ -312,10 +317,19 @@ class Trainer:
             return 0
         weights = None
         if len(self.model) > 0:
+            # Render at 1/f size (K scaled: low-res pixel i covers full-size pixels [i f, (i + 1) f)),
+            # then repeat each pixel f x f and crop to the keyframe's size.
+            f, (h, w) = self.config.seed_render_downscale, depth.shape
+            K_low = np.array(kf.K, dtype=np.float64)
+            K_low[:2] /= f
             with torch.no_grad():
-                out = self.render(kf.T_world_cam, kf.K, kf.width, kf.height)
+                out = self.render(kf.T_world_cam, K_low, -(-w // f), -(-h // f))
+
+            def full(a: torch.Tensor) -> np.ndarray:
+                return np.repeat(np.repeat(a.numpy(), f, axis=0), f, axis=1)[:h, :w]
+
             weights = seed_weights(
-                depth, rgb, out.alpha.numpy(), out.depth.numpy(), out.features.clamp(0, 1).numpy()
+                depth, rgb, full(out.alpha), full(out.depth), full(out.features.clamp(0, 1))
             )
         seeds = seed_from_depth(rgb, depth, kf.K, kf.T_world_cam, n, self._rng, weights)
         rows = self.model.new_rows(
