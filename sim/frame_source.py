@@ -14,6 +14,7 @@ content does not depend on how loaded the machine is (a capture is ~0.5 MB at th
 
 from __future__ import annotations
 
+import gc
 import multiprocessing as mp
 import queue
 import sys
@@ -70,6 +71,7 @@ def _drive(
         trav = scene.traversal(traversal)
         state = {"next": 0.0, "captures": 0, "next_log": 5.0}
         with SimRobot(scene, cfg, downscale=downscale) as robot:
+            gc.freeze()  # the start-up heap out of the cyclic collector, as in sim/remote.py (why: there)
 
             def on_tick(t: float) -> None:
                 if stop.is_set():

@@ -10,8 +10,9 @@ this took the BA's ATE from 2.26 to 1.83 cm (the features found at coarse levels
 
 :func:`global_bundle_adjustment` solves in a worker process (:func:`solve_in_worker`): GTSAM's
 optimizer holds the interpreter lock for the whole solve (a 1 ms ticker thread beside a 150-keyframe
-BA saw a 2.6 s gap), and a robot process runs its drives' command and heartbeat threads beside the
-mapper: they would stop for that long and the drives fault (RPDO deadline 220 ms, heartbeat 300 ms).
+BA saw a 2.5 s gap), which stops every other thread of the mapping process for that long: the skill's
+path follower (the base's command watchdog halts the drive), its capture thread, a ROS 2 executor,
+and the drivers of a robot provider that runs them in-process (RPDO deadline 220 ms).
 """
 
 from __future__ import annotations

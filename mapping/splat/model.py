@@ -191,9 +191,11 @@ class GaussianModel:
         }
 
     def _replace(self, name: str, value: torch.Tensor, edit_state) -> None:
-        """Swap parameter ``name`` for ``value`` and apply ``edit_state`` to its Adam moments."""
+        """Swap parameter ``name`` for ``value`` (a tensor of its own: it becomes the parameter, not a
+        copy; at 300k Gaussians a copy of every parameter was a quarter of an append) and apply
+        ``edit_state`` to its Adam moments."""
         old = self.params[name]
-        new = value.detach().clone().requires_grad_(True)
+        new = value.detach().requires_grad_(True)
         group = next(g for g in self.optimizer.param_groups if g["name"] == name)
         state = self.optimizer.state.pop(old, None)
         if state:
@@ -269,7 +271,7 @@ class GaussianModel:
                 )
             # Moments of another row count would be read out of bounds by the fused Adam kernel: without
             # saved ones the parameter starts fresh; saved ones must match it.
-            self._replace(name, value, lambda s: s)
+            self._replace(name, value.clone(), lambda s: s)
             self.optimizer.state.pop(self.params[name], None)
             if f"adam.{name}.exp_avg" in tensors:
                 moments = {k: tensors[f"adam.{name}.{k}"] for k in ("exp_avg", "exp_avg_sq")}
