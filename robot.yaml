@@ -93,8 +93,8 @@ language:
   crop_pyramid: {n_scales: 7, min_scale: 0.10, max_scale: 0.45}   # fractions of the image height (LEGS)
   pyramid_keyframe:            # training views that also embed a crop pyramid (~0.3 s of CPU per view and
     min_translation_m: 0.30    # camera): moved or turned this much from the last that did, or overlapping
-    min_rotation_deg: 20.0     # it this little; a GPU can afford mapping.keyframe's policy here
-    max_overlap: 0.60
+    min_rotation_deg: 10.0     # it this little; a GPU can afford mapping.keyframe's policy here. Turns
+    max_overlap: 0.60          # keep mapping.keyframe's 10 deg: a scan in place sees far objects once
   negatives: [object, things, stuff, texture]                       # LERF canonical negatives
   query_scales: 30             # scale search: linspace(0, max_query_scale, query_scales)
   max_query_scale: 1.5
