@@ -61,10 +61,12 @@ def _drive(
 ) -> None:
     """Child process: drive the traversal, put records on ``out``, end with (_END, reason)."""
     from hardware.errors import HardwareFault
+    from sim.remote import outrank_robot_software
     from sim.robot import SimRobot
     from sim.scene import load_scene
     from sim.traversal import TraversalAborted, drive_traversal
 
+    outrank_robot_software()  # as the mission's robot process does (a grocery run faulted without)
     reason: str | None = None
     try:
         scene = load_scene(scene_name)

@@ -30,6 +30,15 @@ PARENT_POLL_S = 1.0
 DRIVER_NICE = -10  # the robot process outranks the robot software's training threads
 
 
+def outrank_robot_software() -> None:
+    """Nice this thread (and the threads it starts) to ``DRIVER_NICE``: the drives' real-time threads
+    first, as on a robot's RT kernel. Needs privileges; without them nothing changes."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, DRIVER_NICE)
+    except OSError:
+        pass
+
+
 class RemoteError(RuntimeError):
     """The robot process died or stopped answering."""
 
@@ -226,10 +235,7 @@ def _serve(
     and captures here, until the parent says close or goes away."""
     from sim.provider import SimSession
 
-    try:  # the drives' real-time threads first, as on a robot's RT kernel (needs privileges)
-        os.setpriority(os.PRIO_PROCESS, 0, DRIVER_NICE)
-    except OSError:
-        pass
+    outrank_robot_software()
     try:
         session = SimSession(cfg, scene, **options).start()
     except BaseException as e:
