@@ -66,7 +66,7 @@ def _drive(
     from sim.scene import load_scene
     from sim.traversal import TraversalAborted, drive_traversal
 
-    outrank_robot_software()  # as the mission's robot process does (a grocery run faulted without)
+    outrank_robot_software()  # as the mission's robot process does
     reason: str | None = None
     try:
         scene = load_scene(scene_name)
