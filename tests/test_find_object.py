@@ -992,7 +992,9 @@ def test_world_model_maps_online_and_serves_the_skill(robot_cfg, tmp_path):
         assert view.T_world_cam[2, 3] > 1.0  # the head camera, ~1.1 m up
         st = world.stats()
         assert st.frames >= 5 and st.keyframes >= 1 and st.gaussians > 0
-        raw, inflated = world.occupancy()
+        # A grid of the map now (the background one may predate the last moves on a loaded machine:
+        # it once held the trail only up to an earlier pose and read "unknown" here).
+        raw, inflated = world.occupancy(fresh=True)
         here = np.array([[bx, by]])
         assert raw.values_at(here)[0] == 0  # where the robot has been is free
         assert inflated.shape == raw.shape
