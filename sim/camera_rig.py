@@ -63,13 +63,15 @@ class RigTruth:
     """Ground truth for one capture (evaluation only).
 
     seg: per camera (H, W) int32 index into ``scene.objects`` (-1 elsewhere). T_world_cam: per camera
-    (4, 4) optical frame to map. base_pose: true (x, y, yaw) of ``base_link`` at capture.
+    (4, 4) optical frame to map. base_pose: true (x, y, yaw) of ``base_link`` and torso_height (m) at
+    capture.
     """
 
     stamp: float
     seg: dict[str, np.ndarray]
     T_world_cam: dict[str, np.ndarray]
     base_pose: tuple[float, float, float]
+    torso_height: float
 
 
 def check_downscale(robot: RobotConfig, downscale: int) -> None:
@@ -137,6 +139,7 @@ class SimCameraRig(CameraRig):
             seg={n: o.seg for n, o in outs.items()},
             T_world_cam={n: o.T_world_cam for n, o in outs.items()},
             base_pose=first.base_pose,
+            torso_height=first.torso_height,
         )
         return frames, truth
 

@@ -1,12 +1,14 @@
 """A live frame source: the simulated robot drives a scene traversal and streams what its sensors give.
 
 ``scene_frames`` is the ``legs.frame_sources`` entry point "scene": it yields the same records as
-:func:`hardware.bag.read_bag` (RigFrames, Odometry, TorsoReading), in time order, while the robot
-drives. The simulator, its device emulators and the robot's drivers run in a child process, as they
-would on the robot's own computer, so the mapper's work in this process cannot starve the drivers' bus
-timing (and vice versa). The traversal's operator steers by the true pose (it is the "person" driving
-the robot); nothing true reaches the stream unless evaluation asks for it with ``with_truth``
-(:class:`CaptureTruth` records, which :mod:`sim.eval_recon` keeps away from the mapper).
+:func:`hardware.bag.read_bag` (RigFrames, Odometry, TorsoReading), while the robot drives: each kind in
+time order, a capture after the wheel readings taken while it rendered (as a real camera's frame
+arrives after its exposure). The simulator, its device emulators and the robot's drivers run in a
+child process, as they would on the robot's own computer, so the mapper's work in this process
+cannot starve the drivers' bus timing (and vice versa). The traversal's operator steers by the true
+pose (it is the "person" driving the robot); nothing true reaches the stream unless evaluation asks
+for it with ``with_truth`` (:class:`CaptureTruth` records, which :mod:`sim.eval_recon` keeps away
+from the mapper).
 
 Frames queue up without limit if the consumer is slower than the robot: nothing is dropped, so a run's
 content does not depend on how loaded the machine is (a capture is ~0.5 MB at the default downscale).
@@ -21,12 +23,17 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from hardware.bag import TorsoReading
 from hardware.config import RobotConfig
 from hardware.interfaces import Odometry, RigFrames
+
+if TYPE_CHECKING:
+    from sim.camera_rig import RigTruth
+    from sim.robot import SimRobot
 
 _END = "end"
 _ERROR = "error"
@@ -64,14 +71,14 @@ def _drive(
     from sim.remote import outrank_robot_software
     from sim.robot import SimRobot
     from sim.scene import load_scene
-    from sim.traversal import TraversalAborted, drive_traversal
+    from sim.traversal import TraversalAborted, drive_with_captures
 
     outrank_robot_software()  # as the mission's robot process does
     reason: str | None = None
     try:
         scene = load_scene(scene_name)
         trav = scene.traversal(traversal)
-        state = {"next": 0.0, "captures": 0, "next_log": 5.0}
+        state = {"captures": 0, "next_log": 5.0}
         with SimRobot(scene, cfg, downscale=downscale) as robot:
             gc.freeze()  # the start-up heap out of the cyclic collector, as in sim/remote.py (why: there)
 
@@ -79,27 +86,29 @@ def _drive(
                 if stop.is_set():
                     raise _Stop
                 out.put(robot.base.odometry())
-                if t >= state["next"]:
-                    state["next"] += 1.0 / capture_hz
-                    frames, truth = robot.rig.capture_with_truth()
-                    out.put(TorsoReading(frames.stamp, frames.torso_height))
-                    out.put(frames)
-                    state["captures"] += 1
-                    if with_truth:
-                        torso = robot.world.torso_height()
-                        out.put(CaptureTruth(frames.stamp, truth.T_world_cam, truth.base_pose, torso))
                 if t >= state["next_log"]:
                     state["next_log"] += 5.0
                     out.put((_LOG, f"t={t:.0f} s, {state['captures']} captures"))
 
+            def on_capture(capture: tuple[RigFrames, RigTruth]) -> None:
+                frames, truth = capture
+                out.put(TorsoReading(frames.stamp, frames.torso_height))
+                out.put(frames)
+                state["captures"] += 1
+                if with_truth:
+                    t = truth
+                    out.put(CaptureTruth(frames.stamp, t.T_world_cam, t.base_pose, t.torso_height))
+
             try:
-                drive_traversal(trav, robot.base, robot.torso, robot.world.base_pose, on_tick=on_tick,
-                                max_duration_s=max_duration_s)  # fmt: skip
+                drive_with_captures(trav, robot.base, robot.torso, robot.world.base_pose,
+                                    robot.rig.capture_with_truth, on_capture, capture_hz=capture_hz,
+                                    on_tick=on_tick, max_duration_s=max_duration_s)  # fmt: skip
                 reason = "completed"
             except TraversalAborted as e:
                 reason = "time limit" if max_duration_s is not None and "exceeded" in str(e) else str(e)
             except HardwareFault as e:  # the driver stopped the robot; the stream ends with what it has
                 reason = f"hardware fault: {e}"
+                out.put((_LOG, f"device diagnostics at the fault: {_diagnostics(robot)}"))
             except _Stop:
                 reason = "stopped"
         out.put((_END, reason))
@@ -108,6 +117,17 @@ def _drive(
             out.put((_END, f"{reason}; then {type(e).__name__} on close: {e}"))
         else:
             out.put((_ERROR, f"{type(e).__name__}: {e}"))
+
+
+def _diagnostics(robot: SimRobot) -> dict:
+    """The emulated devices' counters and the base driver's timing, to tell a spurious fault (a
+    starved control loop) from a real one."""
+    out = robot.device_diagnostics()
+    try:
+        out["base"] = {k: v for k, v in robot.base.status().detail.items() if not k.endswith("_rad_s")}
+    except Exception as e:  # a faulted driver may not answer; the rest is still worth reporting
+        out["base"] = f"status failed: {e}"
+    return out
 
 
 def scene_frames(

@@ -26,7 +26,7 @@ from hardware.interfaces import RigFrames
 from sim.camera_rig import RigTruth
 from sim.robot import SimRobot
 from sim.scene import Scene, Traversal
-from sim.traversal import TraversalAborted, drive_traversal, traversal_length_m
+from sim.traversal import TraversalAborted, drive_with_captures, traversal_length_m
 
 
 @dataclass
@@ -88,7 +88,7 @@ def record(
     render_s: list[float] = []
     last_true: list[np.ndarray] = []
     last_odo: list[np.ndarray] = []
-    state = {"next_capture": 0.0, "next_log": 1.0}
+    state = {"next_log": 1.0}
 
     with (
         SimRobot(scene, cfg, downscale=downscale) as robot,
@@ -104,22 +104,10 @@ def record(
             if last_odo:
                 summary.odometry_distance_m += float(np.linalg.norm(o - last_odo[-1]))
             last_odo[:] = [o]
-            if t >= state["next_capture"]:
-                state["next_capture"] += 1.0 / capture_hz
-                t0 = time.perf_counter()
-                frames, truth = robot.rig.capture_with_truth()
-                render_s.append(time.perf_counter() - t0)
-                bag.write_rig(frames)
-                gt.write_pose("/ground_truth/base_link", frames.stamp, planar_pose(*truth.base_pose))
-                for name, T in truth.T_world_cam.items():
-                    gt.write_pose(f"/ground_truth/{name}/pose", frames.stamp, T)
-                summary.captures += 1
-                p = np.array(truth.base_pose[:2])
-                if last_true:
-                    summary.true_distance_m += float(np.linalg.norm(p - last_true[-1]))
-                last_true[:] = [p]
-                if on_capture is not None:
-                    on_capture(frames, truth)
+            p = np.array(robot.world.base_pose()[:2])  # truth on the same ticks as the odometry
+            if last_true:
+                summary.true_distance_m += float(np.linalg.norm(p - last_true[-1]))
+            last_true[:] = [p]
             if t >= state["next_log"]:
                 state["next_log"] += 1.0
                 log(
@@ -128,13 +116,32 @@ def record(
                     f"torso {robot.torso.height():.2f} m"
                 )
 
+        def capture() -> tuple[RigFrames, RigTruth]:
+            t0 = time.perf_counter()
+            result = robot.rig.capture_with_truth()
+            render_s.append(time.perf_counter() - t0)
+            return result
+
+        def write_capture(capture: tuple[RigFrames, RigTruth]) -> None:
+            frames, truth = capture
+            bag.write_rig(frames)
+            gt.write_pose("/ground_truth/base_link", frames.stamp, planar_pose(*truth.base_pose))
+            for name, T in truth.T_world_cam.items():
+                gt.write_pose(f"/ground_truth/{name}/pose", frames.stamp, T)
+            summary.captures += 1
+            if on_capture is not None:
+                on_capture(frames, truth)
+
         t_start = time.monotonic()
         try:
-            drive_traversal(
+            drive_with_captures(
                 trav,
                 robot.base,
                 robot.torso,
                 robot.world.base_pose,
+                capture,
+                write_capture,
+                capture_hz=capture_hz,
                 on_tick=on_tick,
                 max_duration_s=max_duration_s,
             )

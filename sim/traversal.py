@@ -9,9 +9,11 @@ through their safety layer and the device emulators).
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 
@@ -19,6 +21,7 @@ from hardware.interfaces import Base, Torso
 from sim.scene import Pass, Traversal
 
 Pose2D = tuple[float, float, float]  # x, y (m), yaw (rad) in the map frame
+C = TypeVar("C")
 
 
 @dataclass(frozen=True)
@@ -90,14 +93,17 @@ def drive_traversal(
     *,
     params: OperatorParams = OperatorParams(),
     on_tick: Callable[[float], None] | None = None,
+    hold: Callable[[], bool] | None = None,
     max_duration_s: float | None = None,
     stuck_timeout_s: float = 10.0,
 ) -> float:
     """Drive every pass of ``traversal``; returns the elapsed seconds.
 
-    ``on_tick(t)`` is called every control period (the recorder captures frames there). The base is
-    stopped on return and on any exception. Raises :class:`TraversalAborted` if the robot makes no
-    progress for ``stuck_timeout_s`` (e.g. it is blocked) or ``max_duration_s`` passes.
+    ``on_tick(t)`` is called every control period; keep it short, the base hears no command while it
+    runs. While ``hold()`` is true the operator stands still (zero commands keep the base's watchdog
+    fed; held time is not "no progress"). The base is stopped on return and on any exception. Raises
+    :class:`TraversalAborted` if the robot makes no progress for ``stuck_timeout_s`` (e.g. it is
+    blocked) or ``max_duration_s`` passes.
     """
     t0 = time.monotonic()
     period = 1.0 / params.rate_hz
@@ -127,6 +133,12 @@ def drive_traversal(
                     and progress > len(path) - 20
                 ):
                     break
+                if hold is not None and hold():
+                    base.command(0.0, 0.0)
+                    last_gain = time.monotonic()
+                    tick()
+                    time.sleep(period)
+                    continue
                 v, omega, progress = pursuit_command(pose, path, progress, params)
                 base.command(v, omega)
                 if progress > best:
@@ -138,3 +150,101 @@ def drive_traversal(
         return time.monotonic() - t0
     finally:
         base.stop()
+
+
+class _Ended(Exception):
+    """The capture side failed or was interrupted: the operator stops."""
+
+
+class _CameraPace:
+    """When captures are due, and whether the operator must wait for a late one."""
+
+    def __init__(self, capture_hz: float) -> None:
+        if not capture_hz > 0:
+            raise ValueError(f"capture_hz must be positive, got {capture_hz}")
+        self.period = 1.0 / capture_hz
+        self.last_start = time.monotonic() - self.period  # the first capture is due at once
+
+    def due_in(self) -> float:
+        return self.last_start + self.period - time.monotonic()
+
+    def overdue(self) -> bool:
+        """More than half a period late: the robot would drive past the next capture's place."""
+        return time.monotonic() - self.last_start > 1.5 * self.period
+
+
+def drive_with_captures(
+    traversal: Traversal,
+    base: Base,
+    torso: Torso,
+    true_pose: Callable[[], Pose2D],
+    capture: Callable[[], C],
+    on_capture: Callable[[C], None],
+    *,
+    capture_hz: float,
+    params: OperatorParams = OperatorParams(),
+    on_tick: Callable[[float], None] | None = None,
+    max_duration_s: float | None = None,
+    stuck_timeout_s: float = 10.0,
+) -> float:
+    """:func:`drive_traversal` on an operator thread while this thread calls ``capture()`` at
+    ``capture_hz`` and hands each result to ``on_capture``; returns the elapsed seconds.
+
+    Captures run on the calling thread (call from the thread that owns the GL context), so a slow
+    render (0.07-0.8 s for three cameras here) never delays a base command: the base's watchdog stops
+    a robot that hears none for ``base.command_timeout_s``. The operator waits for the camera: it
+    stands still while a capture is over half a period late, so captures stay about
+    ``speed / capture_hz`` apart along the path however long rendering takes. ``on_tick(t)`` (operator
+    thread) and ``on_capture`` (this thread) never run at the same time. An exception on either side
+    ends both and is raised here, with the base stopped.
+    """
+    pace = _CameraPace(capture_hz)
+    finished, ended, callbacks = threading.Event(), threading.Event(), threading.Lock()
+    outcome: list[float | BaseException] = []
+
+    def tick(t: float) -> None:
+        if ended.is_set():
+            raise _Ended
+        if on_tick is not None:
+            with callbacks:
+                on_tick(t)
+
+    def operate() -> None:
+        try:
+            outcome.append(
+                drive_traversal(
+                    traversal,
+                    base,
+                    torso,
+                    true_pose,
+                    params=params,
+                    on_tick=tick,
+                    hold=pace.overdue,
+                    max_duration_s=max_duration_s,
+                    stuck_timeout_s=stuck_timeout_s,
+                )
+            )
+        except BaseException as e:  # re-raised on the calling thread
+            outcome.append(e)
+        finally:
+            finished.set()
+
+    operator = threading.Thread(target=operate, name="sim-operator", daemon=True)
+    operator.start()
+    try:
+        while not finished.is_set():
+            wait = pace.due_in()
+            if wait > 0:
+                finished.wait(wait)
+                continue
+            pace.last_start = time.monotonic()
+            result = capture()
+            with callbacks:
+                on_capture(result)
+    finally:
+        ended.set()
+        operator.join()
+    (result_or_error,) = outcome
+    if isinstance(result_or_error, BaseException):
+        raise result_or_error
+    return result_or_error

@@ -32,9 +32,8 @@ def test_scene_frame_source_streams_robot_records_in_order_without_truth(robot_c
     assert {type(r) for r in recs} == {RigFrames, Odometry, TorsoReading}  # no CaptureTruth
     rigs = [r for r in recs if isinstance(r, RigFrames)]
     odo = [r.stamp for r in recs if isinstance(r, Odometry)]
-    # An odometry reading every control tick, a capture on the ticks it is due: the capture renders in
-    # the tick, so on a loaded machine (0.3 s per capture once in CI) 2 s hold only ~10 ticks.
-    assert len(rigs) >= 4 and len(odo) >= len(rigs)
+    # An odometry reading every control tick (20 Hz), captures at 3 Hz on their own thread.
+    assert len(rigs) >= 4 and len(odo) >= 2 * len(rigs)
     assert np.all(np.diff([r.stamp for r in rigs]) > 0) and np.all(np.diff(odo) > 0)
     assert set(rigs[0].frames) == set(robot_cfg.camera_names)
     front = rigs[0].frames["front"]
