@@ -5,7 +5,9 @@ sensor records) or loaded from a folder an earlier run saved. Then, per scene:
 - 15 queries, the scene's required objects (:data:`sim.scene.REQUIRED_OBJECTS`) by their plain names
   (all 3 words or fewer); for each, a random novel view in which the object is visible (a random
   robot pose 0.8-3.5 m from the object, facing it within ~0.3 rad, random torso height; the object
-  covers >= ``min_box_pixels`` of the true segmentation at the tracking camera's native / 4);
+  covers >= ``min_box_pixels`` of the true segmentation at the tracking camera's native / 4, and its
+  box does not touch the image border: an object cut off by the frame can have its centre, the point
+  a robot needs, outside what is visible of it);
   success when the query's argmax point (the best candidate, whether or not it clears the NOT_FOUND
   threshold) projects inside the object's ground-truth 2D box in that view;
 - 10 queries for objects absent from the scene (other scenes' required objects this scene lacks);
@@ -65,7 +67,8 @@ def absent_objects(scene_name: str, present: list[str], n: int, rng: np.random.G
 
 def random_view(world, scene, name: str, cfg: RobotConfig, rng: np.random.Generator, s: RecallSettings):
     """(T_world_cam (4, 4), K (3, 3), box (u0, v0, u1, v1)) of a random tracking-camera view in which
-    object ``name`` is visible, or None after ``max_view_tries``. Moves the simulated robot (evaluation)."""
+    object ``name`` is visible and wholly in the frame (see the module docstring), or None after
+    ``max_view_tries``. Moves the simulated robot (evaluation)."""
     from sim.ground_truth import boxes_2d, object_box_3d
     from sim.world import PoseInCollision
 
@@ -85,17 +88,19 @@ def random_view(world, scene, name: str, cfg: RobotConfig, rng: np.random.Genera
         world.set_torso_height(float(rng.uniform(cfg.torso.min_height_m, cfg.torso.max_height_m)))
         r = world.render(cam.name, w, h)
         box = boxes_2d(r.seg, scene, min_pixels=s.min_box_pixels).get(name)
-        if box is not None:
+        if box is not None and box[0] > 0 and box[1] > 0 and box[2] < w - 1 and box[3] < h - 1:
             return r.T_world_cam, K, box
     return None
 
 
 def project(point_world: np.ndarray, T_world_cam: np.ndarray, K: np.ndarray) -> tuple[int, int] | None:
-    """Pixel (col, row) of a world point (K's pixel i spans [i, i + 1)), None behind the camera."""
+    """Pixel (col, row) of a world point, None behind the camera. K is in the pixel-centre convention
+    (:meth:`hardware.config.Intrinsics.matrix`): pixel i spans [i - 0.5, i + 0.5)."""
     p = np.linalg.inv(T_world_cam) @ np.append(point_world, 1.0)
     if p[2] <= 1e-6:
         return None
-    return int(math.floor(K[0, 0] * p[0] / p[2] + K[0, 2])), int(math.floor(K[1, 1] * p[1] / p[2] + K[1, 2]))
+    u, v = K[0, 0] * p[0] / p[2] + K[0, 2], K[1, 1] * p[1] / p[2] + K[1, 2]
+    return int(math.floor(u + 0.5)), int(math.floor(v + 0.5))
 
 
 def evaluate_recall(
