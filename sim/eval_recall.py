@@ -5,9 +5,9 @@ sensor records) or loaded from a folder an earlier run saved. Then, per scene:
 - 15 queries, the scene's required objects (:data:`sim.scene.REQUIRED_OBJECTS`) by their plain names
   (all 3 words or fewer); for each, a random novel view in which the object is visible (a random
   robot pose 0.8-3.5 m from the object, facing it within ~0.3 rad, random torso height; the object
-  covers >= ``min_box_pixels`` of the true segmentation at the tracking camera's native / 4, and its
-  box does not touch the image border: an object cut off by the frame can have its centre, the point
-  a robot needs, outside what is visible of it);
+  covers >= ``min_box_pixels`` of the true segmentation at the tracking camera's native / 4, and the
+  centre of its 3D box projects inside its 2D box: a view that cuts the object's centre off, where a
+  perfect answer would fail, is no test);
   success when the query's argmax point (the best candidate, whether or not it clears the NOT_FOUND
   threshold) projects inside the object's ground-truth 2D box in that view;
 - 10 queries for objects absent from the scene (other scenes' required objects this scene lacks);
@@ -67,7 +67,7 @@ def absent_objects(scene_name: str, present: list[str], n: int, rng: np.random.G
 
 def random_view(world, scene, name: str, cfg: RobotConfig, rng: np.random.Generator, s: RecallSettings):
     """(T_world_cam (4, 4), K (3, 3), box (u0, v0, u1, v1)) of a random tracking-camera view in which
-    object ``name`` is visible and wholly in the frame (see the module docstring), or None after
+    object ``name`` is visible with its centre in view (see the module docstring), or None after
     ``max_view_tries``. Moves the simulated robot (evaluation)."""
     from sim.ground_truth import boxes_2d, object_box_3d
     from sim.world import PoseInCollision
@@ -88,7 +88,7 @@ def random_view(world, scene, name: str, cfg: RobotConfig, rng: np.random.Genera
         world.set_torso_height(float(rng.uniform(cfg.torso.min_height_m, cfg.torso.max_height_m)))
         r = world.render(cam.name, w, h)
         box = boxes_2d(r.seg, scene, min_pixels=s.min_box_pixels).get(name)
-        if box is not None and box[0] > 0 and box[1] > 0 and box[2] < w - 1 and box[3] < h - 1:
+        if box is not None and _inside(project(c, r.T_world_cam, K), box):
             return r.T_world_cam, K, box
     return None
 
@@ -101,6 +101,10 @@ def project(point_world: np.ndarray, T_world_cam: np.ndarray, K: np.ndarray) -> 
         return None
     u, v = K[0, 0] * p[0] / p[2] + K[0, 2], K[1, 1] * p[1] / p[2] + K[1, 2]
     return int(math.floor(u + 0.5)), int(math.floor(v + 0.5))
+
+
+def _inside(pixel: tuple[int, int] | None, box: tuple[int, int, int, int]) -> bool:
+    return pixel is not None and box[0] <= pixel[0] <= box[2] and box[1] <= pixel[1] <= box[3]
 
 
 def evaluate_recall(
@@ -148,13 +152,14 @@ def evaluate_recall(
             else:
                 T, K, box = view
                 px = project(p_world, T, K)
-                inside = px is not None and box[0] <= px[0] <= box[2] and box[1] <= px[1] <= box[3]
-                entry |= {"success": bool(inside), "pixel": px, "box": list(box)}
+                entry |= {"success": _inside(px, box), "pixel": px, "box": list(box)}
             queries.append(entry)
             if log is not None:
                 log(f"{name!r}: success {entry['success']} found {res.found} score {res.score:.3f}")
     absent = []
-    for name in absent_objects(scene.name, [o.name for o in scene.objects], s.n_absent, rng):
+    # a generator of their own: the absent names must not change with how many tries the views took
+    absent_rng = np.random.default_rng([s.seed, 1])
+    for name in absent_objects(scene.name, [o.name for o in scene.objects], s.n_absent, absent_rng):
         res = query(name)
         latencies.append(res.latency_ms)
         source = res.candidates[0].source if res.candidates else None

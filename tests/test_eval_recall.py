@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from sim.eval_recall import RecallSettings, absent_objects, project, random_view
+from sim.ground_truth import object_box_3d
 from sim.scene import REQUIRED_OBJECTS, load_scene
 
 
@@ -34,17 +35,20 @@ def kitchen_world(robot_cfg):
         yield scene, world
 
 
-def test_novel_views_hold_the_whole_object_and_project_like_the_renderer(kitchen_world, robot_cfg):
+def test_novel_views_show_the_object_centre_and_project_like_the_renderer(kitchen_world, robot_cfg):
     scene, world = kitchen_world
     s = RecallSettings()
     cam = robot_cfg.camera(robot_cfg.mapping.tracking_camera)
     w, h = cam.width // s.view_downscale, cam.height // s.view_downscale
-    rng = np.random.default_rng(3)
+    rng = np.random.default_rng(5)  # a seed whose views would cut two centres off without the rule
     for name in REQUIRED_OBJECTS["kitchen"]:
         view = random_view(world, scene, name, robot_cfg, rng, s)
         assert view is not None, name
         T_world_cam, K, (u0, v0, u1, v1) = view
-        assert 0 < u0 <= u1 < w - 1 and 0 < v0 <= v1 < h - 1, (name, (u0, v0, u1, v1))
+        # a perfect answer, the centre of the object's 3D box, would succeed in this view
+        lo, hi = object_box_3d(scene.object(name))
+        u, v = project((lo + hi) / 2, T_world_cam, K)
+        assert u0 <= u <= u1 and v0 <= v <= v1, (name, (u, v), (u0, v0, u1, v1))
         # The world still stands at the view's pose: a surface point of the object, back-projected
         # from a pixel of its segmentation with the rendered depth, projects onto that pixel.
         r = world.render(cam.name, w, h)
