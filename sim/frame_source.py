@@ -96,8 +96,9 @@ def _drive(
                 out.put(frames)
                 state["captures"] += 1
                 if with_truth:
-                    t = truth
-                    out.put(CaptureTruth(frames.stamp, t.T_world_cam, t.base_pose, t.torso_height))
+                    out.put(
+                        CaptureTruth(frames.stamp, truth.T_world_cam, truth.base_pose, truth.torso_height)
+                    )
 
             try:
                 drive_with_captures(trav, robot.base, robot.torso, robot.world.base_pose,
