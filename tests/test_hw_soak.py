@@ -153,6 +153,10 @@ def _end_fault(base, rig, episode: dict, timeout: float, stats: SoakStats) -> No
     status = base.status()
     assert status.state is DriveState.FAULT, f"{fault} not detected: {status}"
     assert isinstance(base.safety.fault, EXPECTED[fault]), f"{fault} latched as {base.safety.fault!r}"
+    # The base latches the fault before its stop reaches both drives: judge the drives once the
+    # deadline (onset + timeout) has passed, not at the moment the fault state appears.
+    while time.monotonic() < onset + timeout and None in (rig.left.motion_stop_at, rig.right.motion_stop_at):
+        time.sleep(0.005)
     stops = [rig.left.motion_stop_at, rig.right.motion_stop_at]
     assert None not in stops, f"a drive is still driving {time.monotonic() - onset:.2f} s after {fault}"
     latency = max(0.0, max(stops) - onset)

@@ -12,6 +12,7 @@ import random
 import re
 import threading
 import time
+import types
 from collections.abc import Callable, Iterator
 
 import pytest
@@ -401,8 +402,10 @@ def test_a_reply_waiting_when_a_starved_thread_wakes_is_not_a_timeout(robot_cfg,
 
     timeout_s = robot_cfg.hardware.torso.timeout_s
     skew = [0.0]
-    real_monotonic = time.monotonic
-    monkeypatch.setattr(st.time, "monotonic", lambda: real_monotonic() + skew[0])
+    # Skew only the driver's clock: patching ``time.monotonic`` itself would also move the
+    # emulator's dynamics thread, whose clock would then run backwards when the patch is undone.
+    driver_clock = types.SimpleNamespace(monotonic=lambda: time.monotonic() + skew[0], sleep=time.sleep)
+    monkeypatch.setattr(st, "time", driver_clock)
     port = homed._serial
     real_write = port.write
 
