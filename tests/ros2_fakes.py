@@ -222,7 +222,7 @@ def main(argv: list[str]) -> int:
     if role.endswith(("kinematic", "skill")):
         from skill_fakes import fast_cfg
 
-        cfg = fast_cfg(cfg)
+        cfg = fast_cfg(cfg, speedup=2.5)
     init_ros(cfg, domain)
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())

@@ -360,11 +360,34 @@ class FakeWorldModel:
         return self.frames_available
 
 
-def fast_cfg(cfg: RobotConfig) -> RobotConfig:
-    """robot.yaml with a faster follower, so unit tests drive their few metres in seconds."""
+def fast_cfg(cfg: RobotConfig, speedup: float = 5.0) -> RobotConfig:
+    """robot.yaml with a base and follower ``speedup`` times as quick, so unit tests drive their few
+    metres in seconds.
+
+    Speeds and accelerations scale by ``speedup``; the follower's control rate by ``speedup / 2`` and its
+    blocked checks come ``speedup`` times as often, so a control period or a check covers about as much
+    ground as robot.yaml's. Over ROS 2 (odometry a DDS hop behind) a slower robot keeps the turns stable.
+    """
+    b = cfg.base
+    base = b.model_copy(
+        update={
+            "max_linear_velocity": b.max_linear_velocity * speedup,
+            "max_angular_velocity": b.max_angular_velocity * speedup,
+            "max_linear_acceleration": b.max_linear_acceleration * speedup,
+            "max_angular_acceleration": b.max_angular_acceleration * speedup,
+        }
+    )
     nav = cfg.navigation
-    follower = nav.follower.model_copy(update={"cruise_speed": 1.0, "max_angular_speed": 3.0})
-    return cfg.model_copy(update={"navigation": nav.model_copy(update={"follower": follower})})
+    f = nav.follower
+    follower = f.model_copy(
+        update={
+            "cruise_speed": f.cruise_speed * speedup,
+            "max_angular_speed": f.max_angular_speed * speedup,
+            "rate_hz": f.rate_hz * max(1.0, speedup / 2),
+            "blocked_check_period_s": f.blocked_check_period_s / speedup,
+        }
+    )
+    return cfg.model_copy(update={"base": base, "navigation": nav.model_copy(update={"follower": follower})})
 
 
 def check_stopped(base: FakeBase) -> None:

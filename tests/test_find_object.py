@@ -36,8 +36,8 @@ from skills.find_object import (
 START = (-1.5, -1.5, 0.0)
 OBJECT = (2.0, 1.0, 0.8)  # on a table
 TABLE = (1.85, 0.85, 2.15, 1.15)
-SETTINGS = FindObjectSettings(scan_omega=3.0, torso_timeout_s=3.0, grid_wait_s=2.0)
-ONE_TURN = FindObjectSettings(scan_omega=3.0, scan_torso_heights=(0.0,), grid_wait_s=2.0)  # shorter scans
+SETTINGS = FindObjectSettings(scan_omega=6.0, torso_timeout_s=3.0, grid_wait_s=2.0)
+ONE_TURN = FindObjectSettings(scan_omega=6.0, scan_torso_heights=(0.0,), grid_wait_s=2.0)  # shorter scans
 
 
 @pytest.fixture
@@ -153,7 +153,7 @@ def test_not_found_when_the_exploration_stops_are_used_up(cfg):
 
 def test_time_running_out_while_exploring_is_not_found_with_the_base_stopped(cfg):
     s = Setup(cfg, visible=lambda w: False, settings=ONE_TURN)
-    r = s.run(explore_if_not_found=True, timeout_s=10.0)
+    r = s.run(explore_if_not_found=True, timeout_s=5.0)
     assert r.error_code is ErrorCode.NOT_FOUND, r.message
     assert "before the time limit" in r.message
     assert any("exploring viewpoint" in e.message for e in s.events)  # it was searching, not scanning
@@ -1148,7 +1148,7 @@ class TrainingWorld(FakeWorldModel):
 
 def test_waits_for_the_language_field_to_train_before_answering(cfg):
     settings = FindObjectSettings(
-        scan_omega=3.0,
+        scan_omega=6.0,
         torso_timeout_s=3.0,
         grid_wait_s=2.0,
         language_steps_per_scan=500,
@@ -1171,7 +1171,7 @@ def test_waits_for_the_language_field_to_train_before_answering(cfg):
 )
 def test_not_found_after_the_training_wait_when_the_field_never_finds_it(cfg, train_wait_s, give_up_steps):
     settings = FindObjectSettings(
-        scan_omega=3.0,
+        scan_omega=6.0,
         torso_timeout_s=3.0,
         grid_wait_s=2.0,
         language_steps_per_scan=10**6,
