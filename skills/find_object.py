@@ -864,6 +864,8 @@ class _Run:
                         self.nav_cfg.standoff_m[0],
                         self.nav_cfg.standoff_m[1] + self.nav_cfg.standoff_extra_m,
                     )
+                    if self._look_from_here(point, lo, far):
+                        return
                     raise _Stop(
                         ErrorCode.GOAL_OCCUPIED,
                         f"no free pose with line of sight {lo:.2f}-{far:.2f} m from the object at "
@@ -873,6 +875,7 @@ class _Run:
                 self.result_goal = (float(goal[0]), float(goal[1]), float(goal[2]))
                 try:
                     self._drive(self.result_goal)
+                    self._into_the_band(point, self.result_goal)
                     return
                 except _Stop as stop:
                     if stop.code not in _PLAN_CODES or last:
@@ -884,6 +887,41 @@ class _Run:
             if newer is not None:
                 point = newer
                 self.result_point = point
+
+    def _into_the_band(self, point: np.ndarray, reached: Pose2D) -> None:
+        """``reached``: a standoff on the rings beyond ``standoff_m`` (none in the band was free) the
+        robot has just driven to. The views on the way in mapped the floor near ``point`` (3,), so
+        choose again on a fresh grid and drive there when the band now has a pose (a kitchen toaster
+        was verified from 1.17 m; the mission's final map had a free pose with line of sight at
+        0.70 m). A drive there that cannot be planned leaves the robot where it is."""
+        hi = self.nav_cfg.standoff_m[1] + 1e-6
+        if math.hypot(point[0] - reached[0], point[1] - reached[1]) <= hi:
+            return
+        x, y, _ = self.pose()
+        raw, inflated = self.world.occupancy(fresh=True)
+        goal = standoff_goal(inflated, raw, point, np.array([x, y]), self.nav_cfg)
+        if goal is None or math.hypot(point[0] - goal[0], point[1] - goal[1]) > hi:
+            return
+        self.enter("plan", "a standoff within the band is free now: moving closer")
+        if self._drive(goal, optional=True):
+            self.result_goal = (float(goal[0]), float(goal[1]), float(goal[2]))
+
+    def _look_from_here(self, point: np.ndarray, lo: float, far: float) -> bool:
+        """No standoff passes the grid's checks, but the robot stands ``lo``-``far`` m (floor plane) from
+        ``point`` (3,): face it and let the camera decide (True). The grid's line of sight is 2-D and
+        errs on the safe side: a counter's front edge with floor mapped behind it blocked every ray to
+        a dish soap that the front camera saw from 0.86 m, and the mission ended GOAL_OCCUPIED."""
+        x, y, _ = self.pose()
+        d = math.hypot(point[0] - x, point[1] - y)
+        if not lo <= d <= far:
+            return False
+        self.enter(
+            "plan", f"no standoff has a clear line of sight on the map: looking from here, {d:.2f} m away"
+        )
+        self._face(point)
+        x, y, yaw = self.pose()
+        self.result_goal = (float(x), float(y), float(yaw))
+        return True
 
     def _get_closer(self, point: np.ndarray) -> bool:
         """No standoff of ``point`` (3,) is free, or no path leads to one: the map between here and

@@ -233,6 +233,9 @@ class Room:
     def reveal(self, box: tuple[float, float, float, float]) -> None:
         self.known |= self._mask(box)
 
+    def hide(self, box: tuple[float, float, float, float]) -> None:
+        self.known &= ~self._mask(box)
+
     def _mask(self, box: tuple[float, float, float, float]) -> np.ndarray:
         x0, y0, x1, y1 = box
         x, y = self._xy[..., 0], self._xy[..., 1]

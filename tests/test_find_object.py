@@ -346,6 +346,28 @@ def test_goal_occupied_when_no_free_standoff(cfg):
     assert r.goal_pose is None
 
 
+def test_a_robot_in_range_looks_from_where_it_stands_when_the_map_blocks_every_line_of_sight(cfg):
+    # A counter's front edge with floor mapped between it and the object (a kitchen dish soap: the
+    # front camera saw it from 0.86 m, the mission ended GOAL_OCCUPIED): a thin ring 0.3 m outside
+    # the table blocks every ray on the 2-D grid, so no standoff qualifies.
+    s = Setup(cfg)
+    for box in (
+        (1.45, 0.45, 2.55, 0.55),
+        (1.45, 1.45, 2.55, 1.55),
+        (1.45, 0.45, 1.55, 1.55),
+        (2.45, 0.45, 2.55, 1.55),
+    ):
+        s.room.add_box(box)
+    r = s.run()
+    assert r.error_code is ErrorCode.NONE and r.verified, r.message
+    assert any("looking from here" in e.message for e in s.events), [e.message for e in s.events]
+    x, y, yaw = s.base.planar()
+    d = math.dist((x, y), OBJECT[:2])
+    lo, hi = cfg.navigation.standoff_m
+    assert lo <= d <= hi + cfg.navigation.standoff_extra_m, f"looked from {d:.2f} m"
+    assert abs(math.remainder(math.atan2(OBJECT[1] - y, OBJECT[0] - x) - yaw, 2 * math.pi)) < math.radians(20)
+
+
 def test_start_occupied_when_the_robot_stands_in_an_obstacle(cfg):
     # Obstacle cells under the footprint are cleared (nothing stands where the base stands), but
     # this block reaches 0.3 m beyond it all round: no escape from the inflation zone.
@@ -440,6 +462,28 @@ def test_a_standoff_mapped_from_afar_is_reached_by_getting_closer_first(cfg, kno
     assert r.error_code is ErrorCode.NONE and r.verified, r.message
     assert any(m.startswith("getting closer first") for _, _, m in r.events), r.events
     check_stopped(s.base)
+
+
+def test_a_standoff_beyond_the_band_moves_into_it_once_the_floor_there_is_mapped(cfg):
+    # The floor within 0.8 m of the object is unknown at first, so the standoff lies on a ring beyond
+    # the band; driving there maps it (a kitchen toaster was verified from 1.17 m with a free pose at
+    # 0.70 m on the final map).
+    s = Setup(cfg)
+    s.room.hide((1.2, 0.2, 2.8, 1.8))
+    s.room.reveal(TABLE)
+
+    def reveal(pose):
+        if math.dist(pose[:2], OBJECT[:2]) < 1.2:
+            s.room.set_known(None)
+
+    s.world.on_pose = reveal
+    r = s.run()
+    assert r.error_code is ErrorCode.NONE and r.verified, r.message
+    assert any("moving closer" in e.message for e in s.events), [e.message for e in s.events]
+    x, y, _ = s.base.planar()
+    lo, hi = cfg.navigation.standoff_m
+    assert lo - 0.1 <= math.dist((x, y), OBJECT[:2]) <= hi + 0.1
+    assert r.goal_pose is not None and math.dist(r.goal_pose[:2], OBJECT[:2]) <= hi + 1e-6
 
 
 def test_a_get_closer_drive_stopped_on_the_way_scans_there_and_tries_again(cfg):
