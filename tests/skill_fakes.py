@@ -367,9 +367,10 @@ def fast_cfg(cfg: RobotConfig, speedup: float = 5.0) -> RobotConfig:
     """robot.yaml with a base and follower ``speedup`` times as quick, so unit tests drive their few
     metres in seconds.
 
-    Speeds and accelerations scale by ``speedup``; the follower's control rate by ``speedup / 2`` and its
-    blocked checks come ``speedup`` times as often, so a control period or a check covers about as much
-    ground as robot.yaml's. Over ROS 2 (odometry a DDS hop behind) a slower robot keeps the turns stable.
+    Speeds and accelerations scale by ``speedup``. Blocked checks come ``speedup`` times as often, so
+    each covers as much ground as robot.yaml's; the control rate scales by ``speedup / 2`` (never
+    below robot.yaml's), so at 5x a control period covers twice the ground. Over ROS 2 (odometry a
+    DDS hop behind) use 2.5: at 5x the final turns oscillated.
     """
     b = cfg.base
     base = b.model_copy(
