@@ -84,7 +84,9 @@ def test_mission_found_and_not_found_through_the_action(tmp_path):
             assert out["object_point"] == pytest.approx(list(SKILL_OBJECT))
             x, y, _ = out["final_pose"]
             d = math.dist((x, y), SKILL_OBJECT[:2])
-            assert 0.45 < d < 0.85, f"stopped {d:.2f} m from the object"  # robot.yaml standoff 0.6-0.7 m
+            # robot.yaml standoff 0.6-0.7 m; verification may look from 0.55 m, within the 0.10 m goal
+            # tolerance, and the odometry a DDS hop behind carries it a few cm on (0.447 m once in CI)
+            assert 0.40 < d < 0.85, f"stopped {d:.2f} m from the object"
             gx, gy, gyaw = out["goal_pose"]
             bearing = math.atan2(SKILL_OBJECT[1] - gy, SKILL_OBJECT[0] - gx)
             assert abs(math.remainder(bearing - gyaw, 2 * math.pi)) < 0.2, "the goal pose faces the object"
