@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 
 from hardware.config import Navigation
-from nav.occupancy import FREE, OCCUPIED, OccupancyGrid
+from nav.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
 _ANGLE_STEP_DEG = 5.0
 _N_RADII = 3
@@ -40,9 +40,12 @@ def standoff_candidates(object_xy: np.ndarray, radii: np.ndarray) -> np.ndarray:
     return np.stack([x, y, yaw], axis=1)
 
 
-def line_of_sight(raw: OccupancyGrid, poses_xy: np.ndarray, object_xy: np.ndarray) -> np.ndarray:
+def line_of_sight(
+    raw: OccupancyGrid, poses_xy: np.ndarray, object_xy: np.ndarray, *, own_run: bool = True
+) -> np.ndarray:
     """(C,) bool: the ray pose -> object (sampled every half cell on ``raw``) crosses no occupied cell
-    outside the object's own run (the non-free cells contiguous with the object end).
+    outside the object's own run (the non-free cells contiguous with the object end); with
+    ``own_run=False`` (the target is a floor cell, not an object on a counter) none at all.
 
     Obstacle cells from sparse Gaussians have holes (floor evidence shows through a counter), so
     the occupied mask is first closed over gaps up to ``_LOS_GAP_M``: the counter under an object
@@ -62,6 +65,8 @@ def line_of_sight(raw: OccupancyGrid, poses_xy: np.ndarray, object_xy: np.ndarra
     rr, cc = np.where(inside, rc[..., 0], 0), np.where(inside, rc[..., 1], 0)
     blocked = inside & closed[rr, cc]
     free = inside & (raw.data[rr, cc] == FREE) & ~blocked
+    if not own_run:
+        return ~blocked.any(axis=1)
     # Everything from the first free sample (walking away from the object) must be unblocked.
     past_object = np.cumsum(free, axis=1) > 0
     return ~(blocked & past_object).any(axis=1)
@@ -116,6 +121,56 @@ def standoff_goal(
     best = np.lexsort((dist, ring, tight, unreachable))[0]
     x, y, yaw = cand[best]
     return float(x), float(y), float(yaw)
+
+
+def unseen_standoff_poses(
+    raw: OccupancyGrid, object_xyz: np.ndarray, radii: np.ndarray, inflation_m: float
+) -> np.ndarray:
+    """(U, 2) xy of the standoff candidates on rings ``radii`` (m) round ``object_xyz`` (3,) that were
+    never observed (UNKNOWN on ``raw``), lie farther than ``inflation_m`` from every occupied cell,
+    and have a line of sight to it: where a standoff may lie once that floor is mapped (the far side
+    of a kitchen island, hidden behind it from everywhere the robot had been)."""
+    obj = np.asarray(object_xyz, float).reshape(-1)[:2]
+    cand = standoff_candidates(obj, np.asarray(radii, float))[:, :2]
+    rc = raw.world_to_cell(cand)
+    inside = raw.in_bounds(rc)
+    cand, rc = cand[inside], rc[inside]
+    away = cv2.distanceTransform((raw.data != OCCUPIED).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    r, c = rc[:, 0], rc[:, 1]
+    cand = cand[(raw.data[r, c] == UNKNOWN) & (away[r, c] * raw.resolution > inflation_m)]
+    return cand[line_of_sight(raw, cand, obj)]
+
+
+def floor_lookout(
+    targets: OccupancyGrid,
+    raw: OccupancyGrid,
+    floor_xy: np.ndarray,
+    from_xy: np.ndarray,
+    range_m: tuple[float, float],
+    *,
+    max_floor: int = 12,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """(lookout (2,), floor point (2,)): the FREE cell of ``targets`` (the cells the robot may drive
+    to) nearest to ``from_xy`` that lies ``range_m`` (min, max; m) from one of the floor points
+    ``floor_xy`` (F, 2) with a ray to it that crosses no occupied cell of ``raw`` (cameras see the
+    floor from beyond their blind ring only); None when there is none. At most ``max_floor`` of the
+    points, spread along ``floor_xy``, are tried."""
+    floor_xy = np.asarray(floor_xy, float).reshape(-1, 2)
+    if len(floor_xy) > max_floor:
+        floor_xy = floor_xy[np.linspace(0, len(floor_xy) - 1, max_floor).round().astype(int)]
+    cells = targets.cell_to_world(np.argwhere(targets.data == FREE))
+    best: tuple[float, np.ndarray, np.ndarray] | None = None
+    for f in floor_xy:
+        d = np.linalg.norm(cells - f, axis=1)
+        ring = cells[(d >= range_m[0]) & (d <= range_m[1])]
+        ring = ring[line_of_sight(raw, ring, f, own_run=False)] if len(ring) else ring
+        if len(ring) == 0:
+            continue
+        dist = np.linalg.norm(ring - np.asarray(from_xy, float), axis=1)
+        i = int(np.argmin(dist))
+        if best is None or dist[i] < best[0]:
+            best = (float(dist[i]), ring[i], f)
+    return None if best is None else (best[1], best[2])
 
 
 def _robot_region(grid: OccupancyGrid, labels: np.ndarray, free: np.ndarray, robot: np.ndarray) -> int:

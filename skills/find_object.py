@@ -50,7 +50,7 @@ from nav.follower import PathFollower, rotate_in_place
 from nav.frontier import find_frontiers
 from nav.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from nav.planner import densify, plan_path
-from nav.standoff import standoff_goal
+from nav.standoff import floor_lookout, standoff_goal, unseen_standoff_poses
 
 if TYPE_CHECKING:
     from skills.world_model import View, WorldModel
@@ -204,6 +204,11 @@ class FindObjectSettings:
     and lets the language field train (full CPU) until it has taken this many more steps or
     ``train_wait_s`` passed, querying every ``requery_s`` and moving on as soon as the object is found
     (an online field answers only after it has trained; on a CPU a scan alone is too short).
+    closer_min_m: after reaching a standoff beyond the band, a pose at least this much nearer the
+    object is worth driving to (or, when its floor was never observed, looking at first).
+    band_look_reserve_s / band_look_range_m: that look is from a free cell up to
+    ``band_look_range_m`` beyond the cameras' blind ring (``navigation.blind_radius_m``), with a scan
+    there, if at least ``band_look_reserve_s`` of the run is left.
     crop_wait_s: after an exploration stop's scan, how long to wait for the scan's keyframes' crop
     pyramids before the one query there (the field's share after the first wait is small on a CPU,
     while a stop's waits were half its time: stops are what find small objects).
@@ -244,6 +249,9 @@ class FindObjectSettings:
     train_wait_s: float = 120.0
     requery_s: float = 15.0
     crop_wait_s: float = 15.0
+    closer_min_m: float = 0.15
+    band_look_reserve_s: float = 120.0
+    band_look_range_m: float = 0.8
     progress_period_s: float = 1.0
 
 
@@ -891,20 +899,69 @@ class _Run:
     def _into_the_band(self, point: np.ndarray, reached: Pose2D) -> None:
         """``reached``: a standoff on the rings beyond ``standoff_m`` (none in the band was free) the
         robot has just driven to. The views on the way in mapped the floor near ``point`` (3,), so
-        choose again on a fresh grid and drive there when the band now has a pose (a kitchen toaster
-        was verified from 1.17 m; the mission's final map had a free pose with line of sight at
-        0.70 m). A drive there that cannot be planned leaves the robot where it is."""
-        hi = self.nav_cfg.standoff_m[1] + 1e-6
-        if math.hypot(point[0] - reached[0], point[1] - reached[1]) <= hi:
+        choose again on a fresh grid and drive there when that pose is at least ``closer_min_m``
+        nearer the object (a kitchen toaster was verified from 1.17 m; the mission's final map had a
+        free pose with line of sight at 0.70 m). When it is not, but floor nearer than that was
+        never seen, look at it first (:meth:`_look_at_unseen_standoffs`) and choose again; from
+        there the robot drives back to ``reached`` when nothing nearer turned up. A drive that
+        cannot be planned leaves the robot where it is."""
+        lo, hi = self.nav_cfg.standoff_m
+        far = math.hypot(point[0] - reached[0], point[1] - reached[1]) - self.s.closer_min_m
+
+        def nearer(pose: Pose2D | None) -> bool:
+            return pose is not None and math.hypot(point[0] - pose[0], point[1] - pose[1]) <= far
+
+        if far < hi:
             return
-        x, y, _ = self.pose()
+        goal = self._standoff(point)
+        goals = [goal] if nearer(goal) else []
+        step = self.nav_cfg.grid_resolution_m
+        if not goals and self._look_at_unseen_standoffs(point, np.arange(lo, far + 1e-6, step)):
+            goal = self._standoff(point)
+            goals = [goal, reached] if nearer(goal) else [reached]
+        for goal in goals:
+            what = "a nearer standoff is free now: moving closer" if nearer(goal) else "back to the standoff"
+            self.enter("plan", what)
+            if self._drive(goal, optional=True):
+                self.result_goal = goal
+                return
+
+    def _standoff(self, point: np.ndarray) -> Pose2D | None:
+        """The standoff pose of ``point`` (3,) on a fresh grid, from where the robot stands."""
         raw, inflated = self.world.occupancy(fresh=True)
-        goal = standoff_goal(inflated, raw, point, np.array([x, y]), self.nav_cfg)
-        if goal is None or math.hypot(point[0] - goal[0], point[1] - goal[1]) > hi:
-            return
-        self.enter("plan", "a standoff within the band is free now: moving closer")
-        if self._drive(goal, optional=True):
-            self.result_goal = (float(goal[0]), float(goal[1]), float(goal[2]))
+        goal = standoff_goal(inflated, raw, point, np.asarray(self.pose()[:2]), self.nav_cfg)
+        return None if goal is None else (float(goal[0]), float(goal[1]), float(goal[2]))
+
+    def _look_at_unseen_standoffs(self, point: np.ndarray, radii: np.ndarray) -> bool:
+        """Some standoff poses on rings ``radii`` (m) round ``point`` (3,) were never observed (a
+        kitchen island's far side, hidden behind it: bananas deep on it were verified from 1.02 m
+        three times, a free pose 0.75 m from them unseen): drive to the nearest place that sees that
+        floor from beyond the cameras' blind ring and scan there once. True when it set off (the
+        robot may have stopped on the way); False when nothing is unseen, no such place is
+        reachable, or less than ``band_look_reserve_s`` of the run is left."""
+        if self.remaining_s() < self.s.band_look_reserve_s:
+            return False
+        raw, inflated = self.world.occupancy(fresh=True)
+        unseen = unseen_standoff_poses(raw, point, radii, self.cfg.inflation_radius_m)
+        if len(unseen) == 0:
+            return False
+        blind = self.cfg.navigation.blind_radius_m
+        found = floor_lookout(
+            _only(inflated, self._reachable(inflated)),
+            raw,
+            unseen,
+            np.asarray(self.pose()[:2]),
+            (blind + 0.1, blind + self.s.band_look_range_m),
+        )
+        if found is None:
+            return False
+        (x, y), (fx, fy) = found
+        self.enter("plan", f"floor nearer the object is unmapped: looking at it from ({x:.2f}, {y:.2f})")
+        if not self._drive((float(x), float(y), math.atan2(fy - y, fx - x)), optional=True):
+            self.enter("plan", f"no look at the unmapped band ({self.drive_failure})")
+            return True
+        self._scan((None,))
+        return True
 
     def _look_from_here(self, point: np.ndarray, lo: float, far: float) -> bool:
         """No standoff passes the grid's checks, but the robot stands ``lo``-``far`` m (floor plane) from

@@ -486,6 +486,31 @@ def test_a_standoff_beyond_the_band_moves_into_it_once_the_floor_there_is_mapped
     assert r.goal_pose is not None and math.dist(r.goal_pose[:2], OBJECT[:2]) <= hi + 1e-6
 
 
+def test_a_standoff_whose_floor_was_never_seen_is_looked_at_from_beyond_the_blind_ring(cfg):
+    # The object lies near the far edge of a wide island whose far side was hidden from every place
+    # the robot had been, so the only known standoff lies 1.23 m away on the near side (bananas deep
+    # on a kitchen island were verified from 1.02 m three times). The far side's floor shows once
+    # the robot stands beside the island's east end.
+    island, obj = (-2.5, 0.45, -0.5, 1.6), (-1.5, 1.33, 0.9)
+    s = Setup(cfg, start=(-1.5, -2.0, 0.0), object_point=obj)
+    s.room.add_box(island)
+    s.room.hide((-3.0, 1.6, 0.0, 3.0))
+
+    def reveal(pose):
+        if pose[0] > island[2] and pose[1] > island[1]:
+            s.room.set_known(None)
+
+    s.world.on_pose = reveal
+    r = s.run(timeout_s=200.0)
+    messages = [e.message for e in s.events]
+    assert r.error_code is ErrorCode.NONE and r.verified, "\n".join(m for _, _, m in r.events)
+    assert any(m.startswith("floor nearer the object is unmapped") for m in messages), messages
+    assert any("moving closer" in m for m in messages), "\n".join(messages)
+    x, y, _ = s.base.planar()
+    lo, hi = cfg.navigation.standoff_m
+    assert y > island[3] and lo - 0.1 <= math.dist((x, y), obj[:2]) <= hi + 0.1, (x, y)
+
+
 def test_a_get_closer_drive_stopped_on_the_way_scans_there_and_tries_again(cfg):
     """No standoff is known free, and the cell the robot drives to for a closer look turns out occupied
     on the way: it scans where it stopped and tries again (this ended a printer's mission

@@ -10,7 +10,7 @@ import pytest
 from nav.frontier import find_frontiers, frontier_mask
 from nav.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from nav.planner import plan_path
-from nav.standoff import line_of_sight, standoff_goal
+from nav.standoff import floor_lookout, line_of_sight, standoff_goal, unseen_standoff_poses
 
 RES = 0.05
 
@@ -178,3 +178,45 @@ def test_object_deep_on_a_wide_island_gets_the_nearest_ring_beyond_the_band(robo
     reach = 0.5 + robot_cfg.base.footprint_radius_m + nav.standoff_clearance_m
     assert d <= reach + 2 * raw.resolution, d
     assert pose[1] < 2.0 and int(inflated.values_at(np.array(pose[:2]))) == FREE  # the robot's side
+
+
+def test_unseen_standoff_poses_are_the_unknown_ones_clear_of_obstacles(robot_cfg):
+    # An island 2 m x 1.1 m; its far (north) side never observed.
+    raw = room()
+    fill(raw, 2.0, 1.5, 4.0, 2.6)
+    fill(raw, 0.1, 2.6, 5.9, 4.9, UNKNOWN)
+    obj = np.array([3.0, 2.35, 0.9])
+    inflation = robot_cfg.inflation_radius_m
+    unseen = unseen_standoff_poses(raw, obj, np.linspace(0.6, 1.05, 10), inflation)
+    assert len(unseen) > 0
+    assert (raw.values_at(unseen) == UNKNOWN).all()
+    assert (unseen[:, 1] > 2.6 + inflation - RES).all()  # clear of the island's inflation (cell centres)
+    d = np.linalg.norm(unseen - obj[:2], axis=1)
+    assert (d >= 0.6 - 1e-9).all() and (d <= 1.05 + 1e-9).all()
+    # nothing unseen once that floor is mapped
+    fill(raw, 0.1, 2.6, 5.9, 4.9, FREE)
+    assert len(unseen_standoff_poses(raw, obj, np.linspace(0.6, 1.05, 10), inflation)) == 0
+
+
+def test_a_floor_lookout_sees_the_floor_past_the_island_not_through_it():
+    raw = room()
+    fill(raw, 2.0, 1.5, 4.0, 2.6)
+    fill(raw, 0.1, 2.6, 5.9, 4.9, UNKNOWN)
+    targets = raw.inflate(0.35)
+    floor = np.array([[3.0, 3.0]])
+    robot = np.array([3.0, 0.5])  # south of the island: the nearest ring cells there look through it
+    found = floor_lookout(targets, raw, floor, robot, (1.3, 2.0))
+    assert found is not None
+    look, seen = found
+    assert seen.tolist() == [3.0, 3.0]
+    assert 1.3 <= np.linalg.norm(look - floor[0]) <= 2.0
+    assert line_of_sight(raw, look[None], floor[0], own_run=False).all()
+    assert not (2.0 - 0.35 < look[0] < 4.0 + 0.35), look  # beside the island, not behind it
+    assert np.linalg.norm(look - robot) < 3.0  # the nearer end, not the far side of the room
+    # a floor point walled in on every side has no lookout
+    fill(raw, 0.1, 2.6, 5.9, 4.9, OCCUPIED)
+    raw.data[60, 60] = UNKNOWN
+    assert (
+        floor_lookout(raw.inflate(0.35), raw, raw.cell_to_world(np.array([[60, 60]])), robot, (1.3, 2.0))
+        is None
+    )
