@@ -146,9 +146,37 @@ def test_trainer_seeds_per_keyframe_and_respects_cap(tmp_path, robot_cfg):
     for tx, ty in POSES[:2]:
         rgb, depth, T = wall_view(tx, ty)
         trainer.add_keyframe(rgb, depth, K, T)
-    assert len(trainer.model) == 700  # 500 + the 200 left under the cap
+    # At the cap the second view's 500 seeds all go in and replace 300 of the first view's.
+    assert len(trainer.model) == 700
     with pytest.raises(ValueError, match="rgb"):
         trainer.add_keyframe(np.zeros((H, W), np.uint8), depth, K, T)
+
+
+def test_at_the_cap_seeds_replace_the_most_transparent_gaussians(tmp_path):
+    """A map at the cap keeps growing into new views (a kitchen mission's last 852 of 1,452 keyframes
+    seeded nothing before): each new seed takes the place of the lowest-opacity Gaussian."""
+    trainer = Trainer(TrainerConfig(seeds_per_keyframe=200, max_gaussians=300, max_per_tile=256), tmp_path)
+    trainer.add_keyframe(*wall_view(0.0, 0.0)[:2], K, wall_view(0.0, 0.0)[2])
+    trainer.add_keyframe(*wall_view(0.4, 0.0)[:2], K, wall_view(0.4, 0.0)[2])
+    assert len(trainer.model) == 300
+    with torch.no_grad():  # 120 nearly transparent, the rest opaque
+        raw = trainer.model.params["raw_opacities"]
+        raw[:] = 3.0
+        raw[torch.arange(0, 240, 2)] = -4.0
+    trainer.step()  # densify statistics and optimizer state exist and must follow the rows
+    opacity = trainer.model.opacities.detach()
+    assert int((opacity < 0.5).sum()) == 120
+    opaque = trainer.model.means.detach()[opacity > 0.5].clone()
+    rgb, depth, T = wall_view(-0.4, 0.0)
+    trainer.add_keyframe(rgb, depth, K, T)
+    assert len(trainer.model) == 300
+    means = trainer.model.means.detach()
+    assert len(trainer._grad_sum) == len(trainer._grad_count) == 300
+    # The 200 seeds are the last rows; 120 transparent + the 80 least opaque of the rest made room.
+    kept = means[:100]
+    assert (trainer.model.opacities.detach()[:100] > 0.5).all()
+    assert torch.isin(kept, opaque).all(dim=1).all()
+    trainer.step()  # still consistent
 
 
 def test_trainer_seeds_a_new_view_where_the_map_does_not_explain_it(tmp_path):

@@ -7,8 +7,10 @@ keyframe seeds ``seeds_per_keyframe`` Gaussians where a render of the current ma
 recent and rarely trained ones, and minimises (1 - l) L1 + l D-SSIM + w_d |depth error| with Adam
 (one learning rate per parameter). Every ``densify_every`` steps Gaussians with a large mean
 view-space gradient are cloned (small) or split (large), and transparent or huge ones are pruned;
-the count never exceeds ``max_gaussians``. ``start()`` trains on a background thread while other
-threads call ``add_keyframe``/``update_keyframe_poses``; one lock serialises model changes.
+the count never exceeds ``max_gaussians``: at the cap, a keyframe's seeds replace the most
+transparent Gaussians, so the map keeps growing into what the robot sees for the first time.
+``start()`` trains on a background thread while other threads call
+``add_keyframe``/``update_keyframe_poses``; one lock serialises model changes.
 
 Neither call waits for a training step: when the lock is busy (a step takes seconds at 300k Gaussians
 on a CPU), the keyframe (already on disk, its id assigned) or the poses wait in an inbox that the
@@ -311,10 +313,9 @@ class Trainer:
             self._apply_inbox()
 
     def _seed(self, kf: Keyframe, rgb: np.ndarray, depth: np.ndarray) -> int:
-        room = self.config.max_gaussians - len(self.model)
-        n = min(self.config.seeds_per_keyframe, room)
-        if n <= 0:
-            return 0
+        """Seed up to ``seeds_per_keyframe`` Gaussians where the map explains ``kf`` worst; at the cap
+        they replace the most transparent ones (:meth:`_make_room`). Returns the number seeded."""
+        n = min(self.config.seeds_per_keyframe, self.config.max_gaussians)
         weights = None
         if len(self.model) > 0:
             # Render at 1/f size (K scaled: low-res pixel i covers full-size pixels [i f, (i + 1) f)),
@@ -332,6 +333,7 @@ class Trainer:
                 depth, rgb, full(out.alpha), full(out.depth), full(out.features.clamp(0, 1))
             )
         seeds = seed_from_depth(rgb, depth, kf.K, kf.T_world_cam, n, self._rng, weights)
+        self._make_room(len(seeds.points))
         rows = self.model.new_rows(
             torch.from_numpy(seeds.points), torch.from_numpy(seeds.scales), torch.from_numpy(seeds.rgb),
             self.config.initial_opacity,
@@ -339,6 +341,18 @@ class Trainer:
         self.model.append(rows)
         self._grow_densify_stats(len(seeds.points))
         return len(seeds.points)
+
+    def _make_room(self, n: int) -> None:
+        """Remove the lowest-opacity Gaussians so that ``n`` more stay within ``max_gaussians``. A map
+        that stopped growing at the cap left everything seen afterwards unmapped: a kitchen mission's
+        last 852 of 1,452 keyframes seeded nothing, and its occupancy grid never saw that floor."""
+        over = len(self.model) + n - self.config.max_gaussians
+        if over <= 0:
+            return
+        keep = torch.ones(len(self.model), dtype=torch.bool)
+        keep[torch.topk(self.model.opacities.detach(), over, largest=False).indices] = False
+        self.model.keep(keep)
+        self._grad_sum, self._grad_count = self._grad_sum[keep], self._grad_count[keep]
 
     def update_keyframe_poses(self, poses: dict[int, np.ndarray]) -> None:
         """Replace keyframe poses (camera-to-world 4x4), e.g. after bundle adjustment; all or none.
