@@ -511,9 +511,12 @@ class _Run:
         if point is None:
             point = self._scan_and_explore()
         reapproaches = 0  # when verification moves the object (max_reapproaches)
+        approach = True
         while True:
             self.result_point = point
-            self._approach(point)
+            if approach:
+                self._approach(point)
+            approach = True
             self.enter("verify", f"checking {self.goal.query!r} in the front camera")
             v = self._verify_here(point)
             if not v.accepted and v.occluded:
@@ -524,6 +527,12 @@ class _Run:
             # a standoff 4.7 m off the kettle it was in view too: the decoy planned for was not).
             limit = self.s.verify_match_m if reapproaches else self.s.reapproach_m
             if v.accepted and moved_m <= limit:
+                # Seen, but from beyond the band: the point planned for was off (bananas verified from
+                # 1.02 m, their re-queried point 0.2 m farther than the one the standoff was for).
+                closer = reapproaches < self.s.max_reapproaches and v.point is not None
+                if closer and self._into_the_band(v.point, self.pose()):
+                    point, reapproaches, approach = v.point, reapproaches + 1, False
+                    continue  # verify again from the nearer standoff
                 if v.point is not None:
                     self._face(self.world.object_center(self.goal.query, v.point))
                 return True
@@ -896,15 +905,16 @@ class _Run:
                 point = newer
                 self.result_point = point
 
-    def _into_the_band(self, point: np.ndarray, reached: Pose2D) -> None:
+    def _into_the_band(self, point: np.ndarray, reached: Pose2D) -> bool:
         """``reached``: a standoff on the rings beyond ``standoff_m`` (none in the band was free) the
-        robot has just driven to. The views on the way in mapped the floor near ``point`` (3,), so
-        choose again on a fresh grid and drive there when that pose is at least ``closer_min_m``
-        nearer the object (a kitchen toaster was verified from 1.17 m; the mission's final map had a
-        free pose with line of sight at 0.70 m). When it is not, but floor nearer than that was
-        never seen, look at it first (:meth:`_look_at_unseen_standoffs`) and choose again; from
-        there the robot drives back to ``reached`` when nothing nearer turned up. A drive that
-        cannot be planned leaves the robot where it is."""
+        robot has just driven to, or where it verified the object at ``point`` (3,). The views on the
+        way in mapped the floor near ``point``, so choose again on a fresh grid and drive there when
+        that pose is at least ``closer_min_m`` nearer the object (a kitchen toaster was verified from
+        1.17 m; the mission's final map had a free pose with line of sight at 0.70 m). When it is
+        not, but floor nearer than that was never seen, look at it first
+        (:meth:`_look_at_unseen_standoffs`) and choose again; from there the robot drives back to
+        ``reached`` when nothing nearer turned up. A drive that cannot be planned leaves the robot
+        where it is. True when it drove to a nearer standoff."""
         lo, hi = self.nav_cfg.standoff_m
         far = math.hypot(point[0] - reached[0], point[1] - reached[1]) - self.s.closer_min_m
 
@@ -912,7 +922,7 @@ class _Run:
             return pose is not None and math.hypot(point[0] - pose[0], point[1] - pose[1]) <= far
 
         if far < hi:
-            return
+            return False
         goal = self._standoff(point)
         goals = [goal] if nearer(goal) else []
         step = self.nav_cfg.grid_resolution_m
@@ -924,7 +934,8 @@ class _Run:
             self.enter("plan", what)
             if self._drive(goal, optional=True):
                 self.result_goal = goal
-                return
+                return nearer(goal)
+        return False
 
     def _standoff(self, point: np.ndarray) -> Pose2D | None:
         """The standoff pose of ``point`` (3,) on a fresh grid, from where the robot stands."""

@@ -511,6 +511,28 @@ def test_a_standoff_whose_floor_was_never_seen_is_looked_at_from_beyond_the_blin
     assert y > island[3] and lo - 0.1 <= math.dist((x, y), obj[:2]) <= hi + 0.1, (x, y)
 
 
+def test_an_object_verified_from_beyond_the_band_is_verified_again_from_a_nearer_standoff(cfg):
+    # The map's first point lies 0.3 m short of the object; from its standoff, verification's re-query
+    # finds the real one (0.3 m on: within reapproach_m, so no re-approach) about 0.9 m away (bananas
+    # were verified from 1.02 m, their re-queried point 0.2 m farther than the one planned for).
+    first = (OBJECT[0] - 0.25, OBJECT[1] - 0.15, OBJECT[2])
+    s = Setup(cfg, object_point=first)
+
+    def refine(p: Progress) -> None:
+        if p.message.startswith("checking"):
+            s.world.object_point = np.asarray(OBJECT, float)
+
+    s.hooks.append(refine)
+    r = s.run()
+    messages = [m for _, _, m in r.events]
+    assert r.error_code is ErrorCode.NONE and r.verified, "\n".join(messages)
+    assert any("moving closer" in m for m in messages), "\n".join(messages)
+    assert sum(m.startswith("checking") for m in messages) == 2, "\n".join(messages)
+    x, y, _ = s.base.planar()
+    lo, hi = cfg.navigation.standoff_m
+    assert lo - 0.1 <= math.dist((x, y), OBJECT[:2]) <= hi + 0.1, (x, y)
+
+
 def test_a_get_closer_drive_stopped_on_the_way_scans_there_and_tries_again(cfg):
     """No standoff is known free, and the cell the robot drives to for a closer look turns out occupied
     on the way: it scans where it stopped and tries again (this ended a printer's mission
