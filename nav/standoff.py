@@ -11,9 +11,8 @@ the cameras look over it). Unknown cells do not block the line of sight (the arr
 again). Among the rest, poses reachable from the robot (same 8-connected free region of the inflated
 grid as the robot, or as the nearest free cell to it) win, then poses at least
 ``standoff_clearance_m`` inside the free space (a pose at the very edge of the inflation zone turns
-untraversable as soon as mapping thickens the obstacle's edge by a cell; beyond the band, where the
-nearest ring wins, a tight pose counts as 0.1 m farther instead), then the shortest straight-line
-distance from the robot.
+untraversable as soon as mapping thickens the obstacle's edge by a cell), then the nearest ring beyond
+the band, then the shortest straight-line distance from the robot.
 """
 
 from __future__ import annotations
@@ -29,7 +28,6 @@ from nav.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 _ANGLE_STEP_DEG = 5.0
 _N_RADII = 3
 _LOS_GAP_M = 0.2  # holes up to this wide in obstacle cells belong to the obstacle (line of sight)
-_TIGHT_PENALTY_M = 0.1  # beyond the band, a pose with less than standoff_clearance_m counts this farther
 
 
 def standoff_candidates(object_xy: np.ndarray, radii: np.ndarray) -> np.ndarray:
@@ -119,11 +117,8 @@ def standoff_goal(
     robot_label = _robot_region(inflated, labels, free, robot)
     unreachable = cand_label != robot_label
     tight = inflated.clearance()[rc[:, 0], rc[:, 1]] < nav_cfg.standoff_clearance_m
-    # Beyond the band a tight pose counts as _TIGHT_PENALTY_M farther: bananas 0.4 m inside a kitchen
-    # island's edge were verified from 1.03 m with a tight pose free 0.85 m from their point.
-    cost = ring + tight * round(_TIGHT_PENALTY_M / step)
     dist = np.linalg.norm(cand[:, :2] - robot, axis=1)
-    best = np.lexsort((dist, cost, unreachable))[0]
+    best = np.lexsort((dist, ring, tight, unreachable))[0]
     x, y, yaw = cand[best]
     return float(x), float(y), float(yaw)
 

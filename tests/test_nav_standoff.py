@@ -220,30 +220,3 @@ def test_a_floor_lookout_sees_the_floor_past_the_island_not_through_it():
         floor_lookout(raw.inflate(0.35), raw, raw.cell_to_world(np.array([[60, 60]])), robot, (1.3, 2.0))
         is None
     )
-
-
-def test_beyond_the_band_a_tight_pose_much_nearer_beats_a_roomy_one(robot_cfg):
-    # The object lies 0.4 m inside the island's north edge and 0.6 m inside its south edge; a wall
-    # north of the island leaves a corridor whose poses all sit within the clearance margin.
-    nav = robot_cfg.navigation
-    r = robot_cfg.inflation_radius_m
-
-    def pose_for(corridor_m: float):
-        raw = room()
-        fill(raw, 1.8, 2.0, 4.2, 3.0)
-        fill(raw, 1.0, 3.0 + corridor_m, 5.0, 3.0 + corridor_m + 0.1)
-        inflated = raw.inflate(r)
-        pose = standoff_goal(inflated, raw, np.array([3.0, 2.6, 0.9]), np.array([3.0, 0.6]), nav)
-        assert pose is not None
-        return pose, math.hypot(pose[0] - 3.0, pose[1] - 2.6)
-
-    # Tight corridor (clearance < 0.1 m everywhere in it): 0.75-0.8 m north against >= 1.0 m south.
-    pose, d = pose_for(2 * r + 0.1)
-    assert pose[1] > 3.0 and d < 0.85, (pose, d)
-    # With the object mid-island both sides' nearest rings are as far: the roomy south side wins.
-    raw = room()
-    fill(raw, 1.8, 2.0, 4.2, 3.0)
-    fill(raw, 1.0, 3.0 + 2 * r + 0.1, 5.0, 3.2 + 2 * r + 0.1)
-    inflated = raw.inflate(r)
-    pose = standoff_goal(inflated, raw, np.array([3.0, 2.5, 0.9]), np.array([3.0, 0.6]), nav)
-    assert pose is not None and pose[1] < 2.0, pose
