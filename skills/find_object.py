@@ -528,7 +528,7 @@ class _Run:
             limit = self.s.verify_match_m if reapproaches else self.s.reapproach_m
             if v.accepted and moved_m <= limit:
                 # Seen, but from beyond the band: the point planned for was off (bananas verified from
-                # 1.02 m, their re-queried point 0.2 m farther than the one the standoff was for).
+                # 1.02 m, their re-queried point at least 0.18 m farther than the one planned for).
                 closer = reapproaches < self.s.max_reapproaches and v.point is not None
                 if closer and self._into_the_band(v.point, self.pose()):
                     point, reapproaches, approach = v.point, reapproaches + 1, False

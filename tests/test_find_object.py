@@ -514,7 +514,7 @@ def test_a_standoff_whose_floor_was_never_seen_is_looked_at_from_beyond_the_blin
 def test_an_object_verified_from_beyond_the_band_is_verified_again_from_a_nearer_standoff(cfg):
     # The map's first point lies 0.3 m short of the object; from its standoff, verification's re-query
     # finds the real one (0.3 m on: within reapproach_m, so no re-approach) about 0.9 m away (bananas
-    # were verified from 1.02 m, their re-queried point 0.2 m farther than the one planned for).
+    # were verified from 1.02 m, their re-queried point at least 0.18 m farther than the one planned for).
     first = (OBJECT[0] - 0.25, OBJECT[1] - 0.15, OBJECT[2])
     s = Setup(cfg, object_point=first)
 
