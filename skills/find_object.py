@@ -530,7 +530,7 @@ class _Run:
                 # Seen, but from beyond the band: the point planned for was off (bananas verified from
                 # 1.02 m, their re-queried point at least 0.18 m farther than the one planned for).
                 closer = reapproaches < self.s.max_reapproaches and v.point is not None
-                if closer and self._into_the_band(v.point, self.pose()):
+                if closer and self._move_nearer(v.point, self.pose()):
                     point, reapproaches, approach = v.point, reapproaches + 1, False
                     continue  # verify again from the nearer standoff
                 if v.point is not None:
@@ -892,7 +892,7 @@ class _Run:
                 self.result_goal = (float(goal[0]), float(goal[1]), float(goal[2]))
                 try:
                     self._drive(self.result_goal)
-                    self._into_the_band(point, self.result_goal)
+                    self._move_nearer(point, self.result_goal)
                     return
                 except _Stop as stop:
                     if stop.code not in _PLAN_CODES or last:
@@ -905,7 +905,7 @@ class _Run:
                 point = newer
                 self.result_point = point
 
-    def _into_the_band(self, point: np.ndarray, reached: Pose2D) -> bool:
+    def _move_nearer(self, point: np.ndarray, reached: Pose2D) -> bool:
         """``reached``: a standoff on the rings beyond ``standoff_m`` (none in the band was free) the
         robot has just driven to, or where it verified the object at ``point`` (3,). The views on the
         way in mapped the floor near ``point``, so choose again on a fresh grid and drive there when
@@ -923,11 +923,12 @@ class _Run:
 
         if far < hi:
             return False
-        goal = self._standoff(point)
+        raw, inflated = self.world.occupancy(fresh=True)
+        goal = self._standoff(point, raw, inflated)
         goals = [goal] if nearer(goal) else []
-        step = self.nav_cfg.grid_resolution_m
-        if not goals and self._look_at_unseen_standoffs(point, np.arange(lo, far + 1e-6, step)):
-            goal = self._standoff(point)
+        radii = np.arange(lo, far + 1e-6, self.nav_cfg.grid_resolution_m)
+        if not goals and self._look_at_unseen_standoffs(point, radii, raw, inflated):
+            goal = self._standoff(point, *self.world.occupancy(fresh=True))  # the grid after the look
             goals = [goal, reached] if nearer(goal) else [reached]
         for goal in goals:
             what = "a nearer standoff is free now: moving closer" if nearer(goal) else "back to the standoff"
@@ -937,22 +938,24 @@ class _Run:
                 return nearer(goal)
         return False
 
-    def _standoff(self, point: np.ndarray) -> Pose2D | None:
-        """The standoff pose of ``point`` (3,) on a fresh grid, from where the robot stands."""
-        raw, inflated = self.world.occupancy(fresh=True)
+    def _standoff(self, point: np.ndarray, raw: OccupancyGrid, inflated: OccupancyGrid) -> Pose2D | None:
+        """The standoff pose of ``point`` (3,) on the world model's ``raw`` / ``inflated`` grids, from
+        where the robot stands."""
         goal = standoff_goal(inflated, raw, point, np.asarray(self.pose()[:2]), self.nav_cfg)
         return None if goal is None else (float(goal[0]), float(goal[1]), float(goal[2]))
 
-    def _look_at_unseen_standoffs(self, point: np.ndarray, radii: np.ndarray) -> bool:
+    def _look_at_unseen_standoffs(
+        self, point: np.ndarray, radii: np.ndarray, raw: OccupancyGrid, inflated: OccupancyGrid
+    ) -> bool:
         """Some standoff poses on rings ``radii`` (m) round ``point`` (3,) were never observed (a
         kitchen island's far side, hidden behind it: bananas deep on it were verified from 1.02 m
         three times, a free pose 0.75 m from them unseen): drive to the nearest place that sees that
         floor from beyond the cameras' blind ring and scan there once. True when it set off (the
         robot may have stopped on the way); False when nothing is unseen, no such place is
-        reachable, or less than ``band_look_reserve_s`` of the run is left."""
+        reachable, or less than ``band_look_reserve_s`` of the run is left. raw / inflated: the world
+        model's current grids."""
         if self.remaining_s() < self.s.band_look_reserve_s:
             return False
-        raw, inflated = self.world.occupancy(fresh=True)
         unseen = unseen_standoff_poses(raw, point, radii, self.cfg.inflation_radius_m)
         if len(unseen) == 0:
             return False
