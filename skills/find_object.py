@@ -53,6 +53,7 @@ from nav.planner import densify, plan_path
 from nav.standoff import floor_lookout, standoff_goal, unseen_standoff_poses
 
 if TYPE_CHECKING:
+    from mapping.language.query import Candidate
     from skills.world_model import View, WorldModel
 
 Pose2D = tuple[float, float, float]
@@ -527,6 +528,7 @@ class _Run:
             # a standoff 4.7 m off the kettle it was in view too: the decoy planned for was not).
             limit = self.s.verify_match_m if reapproaches else self.s.reapproach_m
             if v.accepted and moved_m <= limit:
+                self.enter("verify", f"seen: {v.reason}")
                 # Seen, but from beyond the band: the point planned for was off (bananas verified from
                 # 1.02 m, their re-queried point at least 0.18 m farther than the one planned for).
                 closer = reapproaches < self.s.max_reapproaches and v.point is not None
@@ -1124,7 +1126,9 @@ class _Run:
         this plan; a 5 % margin still missed a floor object) when there are any, else a tenth, else
         5 % (a wall clock 2 m up, 0.5 m above the camera at full torso height, is a fifth inside the
         image only from far beyond any room; at 2.6 m only its lower rim was in the image, too little
-        for the re-query)."""
+        for the re-query), else up to a tenth outside it: ``point`` is the map's relevancy peak, which
+        for a dining wall clock lay 0.3 m above the clock's middle, 2.3 m up; no pose in that room
+        had it in the image, while the clock itself was in view from the farthest ones."""
         cam, n = self.skill.camera, self.s.verify_torso_candidates
         here, obj = np.asarray(pose[:2], float), np.asarray(point[:2], float)
         d0 = float(np.linalg.norm(here - obj))
@@ -1145,7 +1149,7 @@ class _Run:
             ]
         looks.sort(key=lambda c: (round(c[0], 3), c[1]))
         heights = [best_torso_height(self.cfg, cam, look, point, n) for _, _, look in looks]
-        for margin in (0.2, 0.1, 0.05):
+        for margin in (0.2, 0.1, 0.05, -0.1):
             seen = [
                 (d, look)
                 for (d, _, look), h in zip(looks, heights, strict=True)
@@ -1238,7 +1242,30 @@ class _Run:
                 and np.linalg.norm(seen - p) <= self.s.verify_match_m
             ):
                 ok, reason = True, f"the view's relevancy peak ({peak:.2f}) lies on the object ({reason})"
+        if not ok:  # e.g. a wall clock whose peak lay 0.35 m above it, just above the view
+            part = self._part_in_view(q.candidates, p, view)
+            if part is not None:
+                pixel, why = part
+                ok, reason = True, f"{why} ({reason})"
         return Verification(view, p, pixel, heatmap, ok, reason, q.score, occluded and not ok)
+
+    def _part_in_view(
+        self, candidates: Sequence[Candidate], point: np.ndarray, view: View
+    ) -> tuple[tuple[float, float], str] | None:
+        """(pixel, why) of the best re-query candidate other than ``point`` (3,) that scores above the
+        threshold, lies within ``verify_match_m`` of it (the same object: the dining wall clock's
+        crops formed clusters 2.0 m and 2.35 m up, and the peak was the upper one) and is in the
+        front ``view``, unoccluded; None when there is none."""
+        K, tol = view.frame.K, self.s.verify_depth_tolerance_m
+        for c in candidates:
+            cp = np.asarray(c.point, float)
+            d = float(np.linalg.norm(cp - point))
+            if c.score < self.cfg.language.found_threshold or not 0.0 < d <= self.s.verify_match_m:
+                continue
+            ok, pixel, _, _ = point_in_view(cp, view.T_world_cam, K, view.frame.depth, tol)
+            if ok:
+                return pixel, f"a candidate {d:.2f} m from it ({c.score:.2f}) is in view"
+        return None
 
 
 # -- driving (shared with behaviors.NavigateTo) --------------------------------------------------

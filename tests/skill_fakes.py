@@ -256,6 +256,7 @@ class FakeWorldModel:
     ``view_depth``: the front camera's depth image value (m) for verification (small = occluded).
     ``crops_pending``: stats()'s count of keyframes waiting for their crop pyramid (tests set it).
     ``object_middle``: object_center()'s answer (a wide object's middle; None: the point itself).
+    ``also_candidates``: more candidates of a found query (other parts of the object, decoys).
     """
 
     def __init__(
@@ -289,6 +290,7 @@ class FakeWorldModel:
         self.plans_seen = 0
         self.frames = 0
         self.crops_pending: Callable[[], int] = lambda: 0
+        self.also_candidates: list[FakeCandidate] = []
 
     # lifecycle
     def start(self) -> None:
@@ -320,6 +322,7 @@ class FakeWorldModel:
                 self.score_found >= self.cfg.language.found_threshold,
                 self.object_point,
                 self.score_found,
+                list(self.also_candidates),
             )
         cands = []
         if self.missing_candidate and self.object_point is not None:

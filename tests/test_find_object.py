@@ -13,7 +13,16 @@ from dataclasses import replace
 import cv2
 import numpy as np
 import pytest
-from skill_fakes import FakeBase, FakeRig, FakeTorso, FakeWorldModel, Room, check_stopped, fast_cfg
+from skill_fakes import (
+    FakeBase,
+    FakeCandidate,
+    FakeRig,
+    FakeTorso,
+    FakeWorldModel,
+    Room,
+    check_stopped,
+    fast_cfg,
+)
 
 from hardware.errors import DriveFault
 from nav.occupancy import FREE, OCCUPIED, OccupancyGrid
@@ -692,6 +701,34 @@ def test_a_clock_whose_straight_back_off_is_blocked_is_seen_from_one_side(cfg):
     x, y, _ = s.base.planar()
     lo, hi = cfg.navigation.standoff_m
     assert lo - 0.1 <= math.hypot(x - high[0], y - high[1]) <= hi + 0.1  # back in the band
+    check_stopped(s.base)
+
+
+def test_a_clock_whose_peak_no_pose_in_the_room_has_in_view_is_seen_from_the_farthest_back(cfg):
+    """The dining wall clock: the re-query's peak lay 2.35 m up, 0.4 m above the clock's middle (its
+    crops formed a cluster there and one on the clock), and no back-off within reach had it inside
+    the front image. From where the peak is just above the image, the clock's own candidate is in
+    view, and that verifies it."""
+    peak, middle = (2.9, 0.0, 2.4), (2.9, 0.0, 2.05)
+    s = Setup(cfg, start=NEAR, object_point=peak)
+    s.world.also_candidates = [FakeCandidate(np.asarray(middle), 0.75)]
+    r = s.run()
+    assert r.error_code is ErrorCode.NONE and r.verified, r.message
+    looks = [m for _, _, m in r.events if "looking from" in m]
+    assert looks and float(re.search(r"from (\d+\.\d+) m", looks[0]).group(1)) > 3.0, looks
+    assert any("a candidate 0.35 m from it (0.75) is in view" in m for _, _, m in r.events), r.events
+    x, y, _ = s.base.planar()
+    lo, hi = cfg.navigation.standoff_m
+    assert lo - 0.1 <= math.hypot(x - peak[0], y - peak[1]) <= hi + 0.1  # back in the band
+    check_stopped(s.base)
+
+
+def test_a_candidate_in_view_beyond_the_match_distance_does_not_verify(cfg):
+    peak = (2.9, 0.0, 2.4)
+    s = Setup(cfg, start=NEAR, object_point=peak)
+    s.world.also_candidates = [FakeCandidate(np.array([2.9, 0.0, 1.9]), 0.75)]  # 0.5 m: another thing
+    r = s.run()
+    assert r.error_code is ErrorCode.VERIFICATION_FAILED, r.message
     check_stopped(s.base)
 
 
