@@ -22,6 +22,8 @@ from __future__ import annotations
 import copy
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -53,7 +55,8 @@ class WorldModelSettings:
     still_capture_hz / still_language_repeat / still_torch_threads: while the robot stands still for
     training (:meth:`set_training_duty`): capture rate (still frames add nothing to the map, and
     capturing and tracking them took most of the CPU), language-field steps per splat step (the splat
-    of a still robot has little new to learn; the field needs hundreds of steps) and intra-op threads."""
+    of a still robot has little new to learn; the field needs hundreds of steps) and intra-op threads;
+    queries (training paused) use ``still_torch_threads`` too."""
 
     capture_hz: float = 5.0
     still_capture_hz: float = 0.5
@@ -397,11 +400,10 @@ class WorldModel:
         nothing before the field has trained) merged with the keyframes' crop evidence
         (:mod:`mapping.language.crop_evidence`, when ``settings.crop_evidence``).
 
-        Training pauses meanwhile: the caller (a robot waiting for the answer) is the critical path,
-        and on a loaded CPU the cache rebuild (the cost of a query on a changing map) took several
-        times longer beside it. ``latency_ms`` is this call's wall time, rebuild included."""
+        Training pauses meanwhile and the query takes ``still_torch_threads`` (:meth:`_answering`).
+        ``latency_ms`` is this call's wall time, rebuild included."""
         t0 = time.perf_counter()
-        with self.mapper.trainer.paused():
+        with self._answering():
             lmap = self.language_map()
             if lmap is None:
                 res = QueryResult(text, False, None, 0.0, 0.0, [], np.zeros(0, np.float32), 0.0)
@@ -421,7 +423,7 @@ class WorldModel:
         """(height, width) float32 relevancy of ``text`` in [0, 1] seen from T_world_cam (4, 4) with
         intrinsics K (3, 3); zeros before the field has trained. Training pauses meanwhile, as for
         :meth:`query`."""
-        with self.mapper.trainer.paused():
+        with self._answering():
             lmap = self.language_map()
             if lmap is None:
                 return np.zeros((height, width), np.float32)
@@ -431,9 +433,24 @@ class WorldModel:
         """(3,) map frame: the middle of the object ``text`` found at ``point`` (3,), which is one peak
         on it (:meth:`mapping.language.query.LanguageMap.extent_center`); ``point`` itself before the
         field has trained. Training pauses meanwhile, as for :meth:`query`."""
-        with self.mapper.trainer.paused():
+        with self._answering():
             lmap = self.language_map()
             return np.asarray(point, np.float64) if lmap is None else lmap.extent_center(text, point)
+
+    @contextmanager
+    def _answering(self) -> Iterator[None]:
+        """Training paused and ``still_torch_threads`` intra-op threads on the calling thread while a
+        caller waits for an answer: it is the critical path (a robot standing still for it), on a
+        loaded CPU the language map's cache rebuild (the cost of a query on a changing map) took
+        several times longer beside training, and the moving robot's one thread left the other core
+        idle for it."""
+        with self.mapper.trainer.paused():
+            before = torch.get_num_threads()
+            torch.set_num_threads(max(before, self.settings.still_torch_threads))
+            try:
+                yield
+            finally:
+                torch.set_num_threads(before)
 
     def save(self, path: Path | str) -> Path:
         """Save the map (Gaussians and the language field) to folder ``path`` (safe while running)."""

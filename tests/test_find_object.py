@@ -1218,6 +1218,40 @@ def test_world_model_surfaces_a_capture_fault(robot_cfg, tmp_path):
         base.close()
 
 
+def test_world_model_answers_queries_with_the_still_robots_threads(robot_cfg, tmp_path):
+    # The moving robot's one intra-op thread left the second core idle during a query's cache rebuild
+    # (9-17 s per exploration stop on mission maps), with training paused and the robot waiting.
+    import torch
+    from language_standin import StandInEncoder
+
+    from skills.world_model import WorldModel
+
+    base = FakeBase(robot_cfg, (0.0, 0.0, 0.0))
+    torso = FakeTorso(robot_cfg)
+    world = WorldModel(
+        robot_cfg, base, torso, RoomRig(robot_cfg, base, torso), tmp_path, encoder=StandInEncoder()
+    )
+    seen: list[int] = []
+
+    def language_map():
+        seen.append(torch.get_num_threads())
+        return None
+
+    world.language_map = language_map
+    world.start()
+    try:
+        moving = torch.get_num_threads()
+        assert moving == world.settings.torch_threads
+        world.query("a mug")
+        world.heatmap("a mug", np.eye(4), np.eye(3), 4, 3)
+        world.object_center("a mug", np.zeros(3))
+        assert seen == [world.settings.still_torch_threads] * 3
+        assert torch.get_num_threads() == moving
+    finally:
+        world.stop()
+        base.close()
+
+
 # -- integration in simulation (slow: MuJoCo, the emulated drives and online mapping on the CPU) ---
 
 
