@@ -12,10 +12,14 @@ themselves are ready within a second of each keyframe, so a query also reads the
   apply when the query transforms it with the keyframe's current ``T_world_cam``;
 - a query scores every crop with LERF relevancy against the canonical negatives (their maxima are
   cached per crop), keeps the crops above ``min_relevancy``, and greedily clusters them in 3D
-  (``radius_m``); a cluster's score is the mean of its ``min_views`` best keyframes' best crop
-  relevancies (keyframes missing count 0), so one view alone, however confident, scores at most
-  1 / ``min_views`` of a consistent multi-view detection, and its point is the relevancy-weighted
-  mean of its crops' points;
+  (``radius_m``); a cluster's score is the mean, over every keyframe with a crop of about the
+  cluster's size (0.5-2x its median side) within ``radius_m`` of its point, of that keyframe's best
+  such crop relevancy, times min(1, agreeing keyframes / ``min_views``) (agreeing: that best crop
+  reaches ``min_relevancy``), so one view alone, however confident, scores at most 1 / ``min_views``
+  of a consistent multi-view detection, and views that see the place without recognising it pull
+  the score down (a 9 cm salt shaker scored 0.85-0.97 in 18 of the 27 views within 1.45 m of it and
+  mostly under 0.3 from farther: 0.36 in all); its point is the relevancy-weighted mean of its
+  crops' points (weights relevancy / side^2: smaller crops place it more precisely);
 - an object larger than a cluster (a 1.8 m whiteboard) is a chain of clusters of nearly one score:
   clusters scoring within ``extent_ratio`` of a better one and within ``extent_link_m`` of it join
   it, and the joined candidate's point is the score-weighted mean of theirs, the object's middle
