@@ -668,17 +668,22 @@ def test_a_floor_object_is_verified_from_farther_back_and_the_robot_returns_to_t
     check_stopped(s.base)
 
 
+def check_seen_from_farther_and_back(cfg, s: Setup, r, point, farther_than_m: float) -> None:
+    """``r`` verified from a back-off pose more than ``farther_than_m`` from ``point``, the robot then
+    back in the standoff band and stopped."""
+    assert r.error_code is ErrorCode.NONE and r.verified, r.message
+    looks = [m for _, _, m in r.events if "looking from" in m]
+    assert looks and float(re.search(r"from (\d+\.\d+) m", looks[0]).group(1)) > farther_than_m, looks
+    x, y, _ = s.base.planar()
+    lo, hi = cfg.navigation.standoff_m
+    assert lo - 0.1 <= math.hypot(x - point[0], y - point[1]) <= hi + 0.1  # back in the band
+    check_stopped(s.base)
+
+
 def test_a_wall_clock_above_the_view_is_verified_from_across_the_room(cfg):
     high = (2.9, 0.0, 1.85)  # on the east wall, above the front camera's view within ~2.4 m
     s = Setup(cfg, object_point=high)
-    r = s.run()
-    assert r.error_code is ErrorCode.NONE and r.verified, r.message
-    looks = [m for _, _, m in r.events if "looking from" in m]
-    assert looks and float(re.search(r"from (\d+\.\d+) m", looks[0]).group(1)) > 2.0, looks
-    x, y, _ = s.base.planar()
-    lo, hi = cfg.navigation.standoff_m
-    assert lo - 0.1 <= math.hypot(x - high[0], y - high[1]) <= hi + 0.1  # back in the band
-    check_stopped(s.base)
+    check_seen_from_farther_and_back(cfg, s, s.run(), high, 2.0)
 
 
 def test_a_clock_whose_straight_back_off_is_blocked_is_seen_from_one_side(cfg):
@@ -691,17 +696,10 @@ def test_a_clock_whose_straight_back_off_is_blocked_is_seen_from_one_side(cfg):
     s.room.add_box(table)
     poses: list = []
     s.world.on_pose = lambda pose: poses.append(pose[:2])
-    r = s.run()
-    assert r.error_code is ErrorCode.NONE and r.verified, r.message
-    looks = [m for _, _, m in r.events if "looking from" in m]
-    assert looks and float(re.search(r"from (\d+\.\d+) m", looks[0]).group(1)) > 3.0, looks
+    check_seen_from_farther_and_back(cfg, s, s.run(), high, 3.0)
     xy = np.array(poses)
     far = xy[np.argmin(xy[:, 0])]  # the back-off pose: beside the table, not on the line through it
     assert far[0] < 0.0 and abs(far[1]) > 0.5 + cfg.base.footprint_radius_m, far
-    x, y, _ = s.base.planar()
-    lo, hi = cfg.navigation.standoff_m
-    assert lo - 0.1 <= math.hypot(x - high[0], y - high[1]) <= hi + 0.1  # back in the band
-    check_stopped(s.base)
 
 
 def test_a_clock_whose_peak_no_pose_in_the_room_has_in_view_is_seen_from_the_farthest_back(cfg):
@@ -713,14 +711,8 @@ def test_a_clock_whose_peak_no_pose_in_the_room_has_in_view_is_seen_from_the_far
     s = Setup(cfg, start=NEAR, object_point=peak)
     s.world.also_candidates = [FakeCandidate(np.asarray(middle), 0.75)]
     r = s.run()
-    assert r.error_code is ErrorCode.NONE and r.verified, r.message
-    looks = [m for _, _, m in r.events if "looking from" in m]
-    assert looks and float(re.search(r"from (\d+\.\d+) m", looks[0]).group(1)) > 3.0, looks
+    check_seen_from_farther_and_back(cfg, s, r, peak, 3.0)
     assert any("a candidate 0.35 m from it (0.75) is in view" in m for _, _, m in r.events), r.events
-    x, y, _ = s.base.planar()
-    lo, hi = cfg.navigation.standoff_m
-    assert lo - 0.1 <= math.hypot(x - peak[0], y - peak[1]) <= hi + 0.1  # back in the band
-    check_stopped(s.base)
 
 
 def test_a_candidate_in_view_beyond_the_match_distance_does_not_verify(cfg):
