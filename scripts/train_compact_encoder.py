@@ -103,13 +103,14 @@ def negatives(text_emb: torch.Tensor, proj: torch.Tensor, idx: list[int]) -> tor
 
 
 def relevancy_loss(
-    f: torch.Tensor, t: torch.Tensor, neg: torch.Tensor, target: torch.Tensor, same_scene: torch.Tensor
+    f: torch.Tensor, t: torch.Tensor, neg: torch.Tensor, target: torch.Tensor, below: torch.Tensor
 ) -> torch.Tensor:
     """Binary cross-entropy on LERF's relevancy logit 10 (f.t - max_k f.neg_k), the quantity a query
-    thresholds: a crop's own object text above the canonical negatives, the other object texts of its
-    scene (``same_scene`` (B, C) bool) below. Look-alikes of other scenes are not pushed below: the
-    kitchen's red mug and the workspace's "red coffee mug" are the same thing to a query, and pushing
-    each below the other's texts drove the held-out "red mug" relevancy from 0.70 to 0.46.
+    thresholds: a crop's own object text above the canonical negatives, the object texts in ``below``
+    (B, C) bool below them (``--negatives``: its scene's other objects, or every object but its
+    look-alikes). Look-alikes are never pushed below: the kitchen's red mug and the workspace's "red
+    coffee mug" are the same thing to a query, and pushing each below the other's texts drove the
+    held-out "red mug" relevancy from 0.70 to 0.46.
     InfoNCE alone ranks the classes but leaves the negatives far from all object crops, so any object
     name scored > 0.5 on any object's crop. f (B, D), t (C, D) object texts, neg (K, D),
     target (B, C) one-hot (all zero for background crops)."""
@@ -117,8 +118,22 @@ def relevancy_loss(
     pos = target > 0
     loss_pos = F.softplus(-logit[pos]).mean() if pos.any() else logit.sum() * 0
     # The hardest few other objects per crop: most of the C - 1 are easy and would dilute the mean.
-    hard = logit.masked_fill(pos | ~same_scene, -1e4).topk(5, dim=1).values
+    hard = logit.masked_fill(pos | ~below, -1e4).topk(5, dim=1).values
     return loss_pos + F.softplus(hard).mean()
+
+
+def lookalikes(text_emb: torch.Tensor, text_idx: list[list[int]], threshold: float) -> torch.Tensor:
+    """(C, C) bool: classes whose mean MiniLM text embeddings have a cosine >= ``threshold`` (the
+    kitchen's "red mug" and the workspace's "coffee mug", 0.96): a query cannot tell them apart, so
+    neither is a negative of the other."""
+    mean = F.normalize(torch.stack([text_emb[i].mean(0) for i in text_idx]), dim=-1)
+    return mean @ mean.T >= threshold
+
+
+def shared_texts(text_emb: torch.Tensor, text_idx: list[list[int]], threshold: float = 0.95) -> torch.Tensor:
+    """(C, T) bool: text t (nearly) equals one of class c's own texts. Generated visual phrases
+    repeat across classes ("red box"); a crop cannot be pushed below a text it is also pulled to."""
+    return torch.stack([(text_emb @ text_emb[i].T).max(1).values >= threshold for i in text_idx])
 
 
 def evaluate(model, proj, minilm, data: CropSet, classes, scenes) -> dict:
@@ -259,7 +274,8 @@ def view_evaluation(weights: Path, robot, scenes, args) -> dict:
     if out.get("n"):
         log(
             f"view evaluation: {out['n']} object views, own >= threshold {out['own_ge_threshold']:.3f}, "
-            f"other >= 0.5 {out['other_ge_0.5']:.3f}, false alarms {out['false_alarm_rate']:.3f}"
+            f"other >= 0.5 {out['other_ge_0.5']:.3f}, false alarms {out['false_alarm_rate']:.3f}, "
+            f"absent names {out['absent_false_alarm_rate']:.3f}"
         )
     return out
 
@@ -295,6 +311,20 @@ def main(argv: list[str] | None = None) -> int:
         "--channels",
         default=",".join(map(str, CHANNELS)),
         help="image tower stage widths, comma-separated (default %(default)s)",
+    )
+    ap.add_argument(
+        "--negatives",
+        choices=("scene", "all"),
+        default="scene",
+        help="object texts the relevancy loss pushes below a crop's: its scene's other objects (v3), or "
+        "also every other scene's object but its look-alikes (--lookalike) and texts equal to its own",
+    )
+    ap.add_argument(
+        "--lookalike",
+        type=float,
+        default=0.8,
+        help="with --negatives all: classes whose mean text embeddings have at least this cosine are not "
+        "each other's negatives",
     )
     ap.add_argument("--seed", type=int, default=0)
     # One thread by default: on a shared, oversubscribed CPU two spinning OpenMP threads made a step
@@ -378,6 +408,12 @@ def main(argv: list[str] | None = None) -> int:
     for si, scene in enumerate(scenes):
         in_scene[si, [key_index[object_key(o)] for o in scene.objects]] = True
 
+    if args.negatives == "all":
+        alike = lookalikes(text_emb, text_idx, args.lookalike)  # (C, C)
+        shared = shared_texts(text_emb, text_idx)  # (C, T)
+        log(f"negatives: every object but {int(alike[is_object][:, is_object].sum()) - int(is_object.sum())} "
+            f"look-alike pairs (cosine >= {args.lookalike})")  # fmt: skip
+
     model = ImageTower(MINILM_DIM, tuple(int(c) for c in args.channels.split(",")))
     proj = torch.nn.Parameter(torch.eye(MINILM_DIM))
     logit_scale = torch.nn.Parameter(torch.tensor(math.log(1 / 0.07)))
@@ -423,9 +459,11 @@ def main(argv: list[str] | None = None) -> int:
             tl = logits.T[present].log_softmax(1)  # (P, B)
             tp = target.T[present]
             loss_t2i = -((tp * tl).sum(1) / tp.sum(1)).mean()
-            same_scene = in_scene[torch.from_numpy(train.scene[b])][:, is_object]
+            below = in_scene[torch.from_numpy(train.scene[b])]  # (B, C)
+            if args.negatives == "all":  # the scene's others still: a query must tell them apart
+                below = below | (~alike[lab] & ~shared[lab][:, pick])
             loss_rel = relevancy_loss(f, t[is_object], negatives(text_emb, proj, text_idx[generic]),
-                                      target[:, is_object], same_scene)  # fmt: skip
+                                      target[:, is_object], below[:, is_object])  # fmt: skip
             loss = (
                 0.5 * (loss_i2t + loss_t2i)
                 + args.rel_weight * loss_rel
@@ -452,7 +490,8 @@ def main(argv: list[str] | None = None) -> int:
     t_train = time.time() - t_train0
     args.out.parent.mkdir(parents=True, exist_ok=True)
     meta = {k: str(v) for k, v in (("seed", args.seed), ("views_per_scene", args.views),
-                                    ("max_distance_m", args.max_distance))}  # fmt: skip
+                                    ("max_distance_m", args.max_distance),
+                                    ("negatives", args.negatives))}  # fmt: skip
     save_weights(args.out, model.eval(), proj.detach(), meta)
     report = {
         "weights": args.out.name,
@@ -467,6 +506,8 @@ def main(argv: list[str] | None = None) -> int:
         "max_distance_m": args.max_distance,
         "heldout_fraction": args.heldout,
         "epochs": args.epochs,
+        "negatives": args.negatives,
+        "lookalike": args.lookalike if args.negatives == "all" else None,
         "steps": total,
         "batch": args.batch,
         "data_seconds": round(t_data, 1),

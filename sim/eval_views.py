@@ -14,8 +14,9 @@ with LERF relevancy against the canonical negatives. Per visible queried object 
   for something else fire on this object?);
 
 and per view and queried name *not* visible in it, whether the name's best relevancy anywhere in the
-view reaches the evidence's ``min_relevancy`` (a false alarm). Evaluation only: the segmentation
-image picks the boxes; the encoder sees pixels.
+view reaches the evidence's ``min_relevancy`` (a false alarm); likewise for the other scenes'
+queried names that this scene lacks (the absent objects of ``legs eval recall``: an absent false
+alarm). Evaluation only: the segmentation image picks the boxes; the encoder sees pixels.
 """
 
 from __future__ import annotations
@@ -54,12 +55,15 @@ class ObjectView:
 
 @dataclass(frozen=True)
 class ViewResult:
-    """Per-view outcome: the visible queried objects and, for each queried name not visible,
-    whether it fired (best relevancy >= ``min_relevancy`` somewhere in the view)."""
+    """Per-view outcome: the visible queried objects and, for each queried name not visible and for
+    each other scene's queried name this scene lacks (``foreign``), whether it fired (best relevancy
+    >= ``min_relevancy`` somewhere in the view)."""
 
     objects: list[ObjectView]
     absent_names: int
     false_alarms: int
+    foreign_names: int = 0
+    foreign_false_alarms: int = 0
 
 
 def evaluate_views(
@@ -76,7 +80,9 @@ def evaluate_views(
     """Render ``n_views`` random views of ``scene`` and score their crop pyramids (module docstring)."""
     cp = robot.language.crop_pyramid
     names = list(REQUIRED_OBJECTS[scene.name])
-    q = torch.from_numpy(np.asarray(encoder.encode_text(names), np.float32))  # (Q, D)
+    present = {o.name for o in scene.objects}
+    foreign = sorted({n for other in REQUIRED_OBJECTS.values() for n in other} - present)
+    q = torch.from_numpy(np.asarray(encoder.encode_text(names + foreign), np.float32))  # (Q + F, D)
     neg = torch.from_numpy(np.asarray(encoder.encode_text(list(robot.language.negatives)), np.float32))
     index = {o.name: i for i, o in enumerate(scene.objects)}
     centres = object_centres(scene)
@@ -94,7 +100,8 @@ def evaluate_views(
                 emb.append(torch.as_tensor(grid).reshape(-1, grid.shape[-1]).float())
             u_a, v_a, side_a = map(np.concatenate, (u, v, side))
             e = torch.cat(emb)
-            rel = relevancy_from_dots(e @ q.T, (e @ neg.T).max(1, keepdim=True).values).numpy()  # (n, Q)
+            rel = relevancy_from_dots(e @ q.T, (e @ neg.T).max(1, keepdim=True).values).numpy()
+            rel, rel_foreign = rel[:, : len(names)], rel[:, len(names) :]  # (n, Q), (n, F)
             boxes = boxes_2d(r.seg, scene, MIN_OBJECT_PIXELS)
             objects = []
             for j, name in enumerate(names):
@@ -114,7 +121,8 @@ def evaluate_views(
                 )
             absent = [j for j in range(len(names)) if names[j] not in boxes]
             fired = int((rel[:, absent].max(0) >= min_relevancy).sum()) if absent else 0
-            out.append(ViewResult(objects, len(absent), fired))
+            foreign_fired = int((rel_foreign.max(0) >= min_relevancy).sum()) if foreign else 0
+            out.append(ViewResult(objects, len(absent), fired, len(foreign), foreign_fired))
             if progress is not None and len(out) % 25 == 0:
                 progress(len(out))
     return out
@@ -132,14 +140,18 @@ def _stats(obs: list[ObjectView], threshold: float) -> dict:
 
 
 def summarize(results: list[ViewResult], threshold: float) -> dict:
-    """Totals, by distance and by box size, per object, and the false-alarm rate (``threshold`` is the
-    query's found threshold: ``own_ge_threshold`` is the share of views whose vote alone would pass)."""
+    """Totals, by distance and by box size, per object, and the false-alarm rates, of the scene's
+    names not in view and of the other scenes' names (``threshold`` is the query's found threshold:
+    ``own_ge_threshold`` is the share of views whose vote alone would pass)."""
     obs = [o for r in results for o in r.objects]
     if not obs:
         return {"views": len(results), "object_views": 0}
     out: dict = {"views": len(results), **_stats(obs, threshold)}
     out["false_alarm_rate"] = sum(r.false_alarms for r in results) / max(
         sum(r.absent_names for r in results), 1
+    )
+    out["absent_false_alarm_rate"] = sum(r.foreign_false_alarms for r in results) / max(
+        sum(r.foreign_names for r in results), 1
     )
     for key, bins, attr in (
         ("by_distance_m", DISTANCE_BINS_M, "distance_m"),

@@ -39,8 +39,25 @@ def test_compact_loads_bundled_weights_through_robot_yaml() -> None:
     cfg = load_robot_config().language
     assert cfg.encoder == "compact" and cfg.compact_weights is None
     enc = load_encoder(cfg)
-    assert isinstance(enc, Encoder) and enc.name == "compact"
+    assert isinstance(enc, Encoder) and enc.name.startswith("compact:")
     assert DEFAULT_WEIGHTS.stat().st_size < 10e6
+
+
+def test_compact_name_identifies_the_weights_file(compact, tmp_path) -> None:
+    """A saved map's field and crop embeddings belong to one weights file: other weights under the
+    same file name get another encoder name, so ``load_field`` refuses the map instead of mixing."""
+    from safetensors import safe_open
+    from safetensors.torch import load_file, save_file
+
+    assert compact.name.startswith(f"compact:{DEFAULT_WEIGHTS.stem}:")
+    state = load_file(str(DEFAULT_WEIGHTS))
+    with safe_open(str(DEFAULT_WEIGHTS), "pt") as f:
+        meta = f.metadata()
+    state["text_proj.weight"] = state["text_proj.weight"] * 0.5
+    other = tmp_path / DEFAULT_WEIGHTS.name
+    save_file(state, str(other), metadata=meta)
+    assert CompactEncoder(other).name != compact.name
+    assert CompactEncoder(DEFAULT_WEIGHTS).name == compact.name
 
 
 def test_compact_missing_weights_names_the_file(tmp_path) -> None:

@@ -33,11 +33,12 @@ def test_summarize_bins_and_rates() -> None:
         ObjectView("s", "a", 3.0, 30, 0.5, 0.6),
         ObjectView("s", "b", 5.0, 50, 0.2, 0.7),
     ]
-    out = summarize([ViewResult(obs[:2], 4, 1), ViewResult(obs[2:], 6, 0)], threshold=0.55)
+    out = summarize([ViewResult(obs[:2], 4, 1, 20, 3), ViewResult(obs[2:], 6, 0, 20, 1)], threshold=0.55)
     assert out["n"] == 3 and out["views"] == 2
     assert out["own_ge_threshold"] == pytest.approx(1 / 3)
     assert out["other_ge_0.5"] == pytest.approx(2 / 3)
     assert out["false_alarm_rate"] == pytest.approx(0.1)
+    assert out["absent_false_alarm_rate"] == pytest.approx(0.1)
     assert set(out["by_distance_m"]) == {"0-2", "2-3.2", "4.5-99"}
     assert out["by_extent_px"]["0-10"]["n"] == 1
     assert out["per_object_own_mean"] == {"s/a": 0.7, "s/b": 0.2}
@@ -59,6 +60,8 @@ def test_bundled_encoder_beats_a_blind_one_on_whole_pyramids() -> None:
     blind = summarize(evaluate_views(_Blind(enc.dim, enc.encode_text), scene, robot, 6, seed=3), 0.55)
     assert blind["n"] == s["n"]  # the same views
     assert blind["own_ge_threshold"] < s["own_ge_threshold"]
+    # Every view scores all the other scenes' names this scene lacks.
+    assert all(r.foreign_names > 20 for r in res) and 0 <= s["absent_false_alarm_rate"] < 0.5
 
 
 def test_training_crops_record_their_distance() -> None:

@@ -13,6 +13,7 @@ The weights file is safetensors with tensors ``image.*`` and ``text_proj.weight`
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -114,13 +115,13 @@ def save_weights(
 
 
 class CompactEncoder:
-    """Bundled sim-trained CNN + MiniLM encoder (see the module docstring); ``name`` is ``"compact"``.
+    """Bundled sim-trained CNN + MiniLM encoder (see the module docstring).
 
     ``weights``: a safetensors file written by :func:`save_weights` (default: the bundled
-    ``weights/compact_v3.safetensors``). Runs on the CPU unless ``device`` says otherwise.
+    ``weights/compact_v3.safetensors``). Runs on the CPU unless ``device`` says otherwise. ``name`` is
+    ``"compact:<file stem>:<first 12 hex digits of its SHA-256>"``: a saved map's field and crop
+    embeddings belong to one weights file, and loading them with another must fail, not mix.
     """
-
-    name = "compact"
 
     def __init__(self, weights: Path | str | None = None, device: str | None = None) -> None:
         from safetensors import safe_open
@@ -139,6 +140,7 @@ class CompactEncoder:
             self.dim = int(meta["dim"])
         except (KeyError, ValueError) as e:
             raise ValueError(f"{path}: not a compact encoder weights file (metadata {meta})") from e
+        self.name = f"compact:{path.stem}:{hashlib.sha256(path.read_bytes()).hexdigest()[:12]}"
         state = load_file(str(path))
         self.device = torch.device(device or "cpu")
         tower = ImageTower(self.dim, channels)
