@@ -4,6 +4,7 @@ poses, backend pose updates move the training views, background training runs, s
 from __future__ import annotations
 
 import argparse
+import bisect
 import csv
 import json
 import subprocess
@@ -134,7 +135,7 @@ def test_backend_pose_update_moves_trainer_keyframes(mapped):
         np.testing.assert_allclose(kf.T_world_cam, before[tid], atol=1e-6)
 
 
-def test_background_training_and_saved_map_loads(mapped, tmp_path):
+def test_background_training_and_saved_map_loads(mapped, bag, tmp_path):
     mapper, events, _ = mapped
     steps0 = mapper.stats().training_steps
     mapper.start_training()
@@ -154,13 +155,26 @@ def test_background_training_and_saved_map_loads(mapped, tmp_path):
     for tid, kf in mapper.trainer.store.keyframes.items():
         np.testing.assert_allclose(loaded.store.keyframes[tid].T_world_cam, kf.T_world_cam)
     assert np.isfinite(loaded.evaluate_psnr([0]))
-    check_tracking_log(mapper, events, path / "tracking.csv")
+    odometry = sorted(r.stamp for r in read_bag(bag) if isinstance(r, Odometry))
+    check_tracking_log(mapper, events, path / "tracking.csv", odometry)
 
 
-def check_tracking_log(mapper, events, csv_path: Path) -> None:
+def _wheel_covered(stamps: list[float], t: float, gap: float) -> bool:
+    """Whether wheel readings at ``stamps`` cover a capture at ``t`` (the tracker's rule: readings
+    around it at most 2 gap apart, or the nearest within gap)."""
+    i = bisect.bisect_left(stamps, t)
+    a, b = (stamps[i - 1] if i > 0 else None), (stamps[i] if i < len(stamps) else None)
+    if a is not None and b is not None:
+        return b - a <= 2 * gap
+    return abs(t - (a if b is None else b)) <= gap
+
+
+def check_tracking_log(mapper, events, csv_path: Path, odometry: list[float]) -> None:
     """The saved tracking log has one row per tracked capture, in order, with the tracker's pose and
-    source, and the backend's optimized pose on keyframe rows."""
+    source, the wheel pose wherever the bag's wheel readings (``odometry`` stamps) cover the capture
+    (a loaded recorder can leave gaps), and the backend's optimized pose on keyframe rows."""
     rows = list(csv.DictReader(csv_path.open()))
+    gap = mapper.tracker.settings.max_odometry_gap_s
     assert len(rows) == len(events) == mapper.stats().tracked
     optimized = mapper.backend.poses()
     for row, e in zip(rows, events, strict=True):
@@ -169,7 +183,7 @@ def check_tracking_log(mapper, events, csv_path: Path) -> None:
         assert float(row["x"]) == pytest.approx(T[0, 3], abs=1e-4)
         assert float(row["yaw"]) == pytest.approx(np.arctan2(T[1, 0], T[0, 0]), abs=1e-4)
         assert row["source"] == e.track.source and row["loss_reason"] == (e.track.loss_reason or "")
-        assert row["odom_x"] != ""  # the bag's wheel readings cover every capture
+        assert (row["odom_x"] != "") == _wheel_covered(odometry, e.track.stamp, gap), row
         if e.backend_keyframe is None:
             assert row["backend_keyframe"] == row["opt_x"] == ""
         else:
@@ -223,7 +237,8 @@ def test_map_build_cli_writes_a_loadable_map(bag, tmp_path, capsys):
     argv = ["map", "build", "--bag", str(bag), "--out", str(out), "--train-seconds", "1"]
     assert _legs_map([*argv, "--camera", "front", "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["n_keyframes"] >= 3 and summary["n_trainer_keyframes"] == summary["n_keyframes"]
+    # The training gate may pass over a keyframe made only as a tracking reference.
+    assert 3 <= summary["n_trainer_keyframes"] <= summary["n_keyframes"]
     assert summary["training_steps"] >= 1 and np.isfinite(summary["psnr_train"])
     assert summary["elapsed_s"] >= summary["replay_s"] + 1.0
     loaded = load_map(out, tmp_path / "loaded")
