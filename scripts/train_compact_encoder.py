@@ -411,8 +411,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.negatives == "all":
         alike = lookalikes(text_emb, text_idx, args.lookalike)  # (C, C)
         shared = shared_texts(text_emb, text_idx)  # (C, T)
-        log(f"negatives: every object but {int(alike[is_object][:, is_object].sum()) - int(is_object.sum())} "
-            f"look-alike pairs (cosine >= {args.lookalike})")  # fmt: skip
+        pairs = (int(alike[is_object][:, is_object].sum()) - int(is_object.sum())) // 2
+        log(f"negatives: every object but {pairs} look-alike pairs (cosine >= {args.lookalike})")
 
     model = ImageTower(MINILM_DIM, tuple(int(c) for c in args.channels.split(",")))
     proj = torch.nn.Parameter(torch.eye(MINILM_DIM))
