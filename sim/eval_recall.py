@@ -10,8 +10,9 @@ sensor records) or loaded from a folder an earlier run saved. Then, per scene:
   perfect answer would fail, is no test);
   success when the query's argmax point (the best candidate, whether or not it clears the NOT_FOUND
   threshold) projects inside the object's ground-truth 2D box in that view;
-- 10 queries for objects absent from the scene (other scenes' required objects this scene lacks);
-  a false positive is one answered ``found``.
+- 10 queries for objects absent from the scene (other scenes' required objects this scene lacks,
+  under any of its objects' names and descriptions: the grocery's "bottled water" is a water
+  bottle); a false positive is one answered ``found``.
 
 Map and world frames: the mapper's map frame is its odometry frame; points are moved into the
 simulator's world frame with the SE(3) Umeyama alignment of the tracking camera's keyframe positions
@@ -23,10 +24,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -55,11 +57,35 @@ class RecallSettings:
     max_view_tries: int = 500
 
 
+def _stems(text: str) -> frozenset[str]:
+    """Lower-case words of ``text`` with a plural or participle ending cut ("bottled" and "bottle"
+    -> "bottl", "rolls" -> "roll"); digits dropped ("toilet paper 4")."""
+    out = set()
+    for w in re.findall(r"[a-z]+", text.lower()):
+        for suffix in ("ed", "es", "s", "e"):
+            if len(w) > 4 and w.endswith(suffix):
+                w = w[: -len(suffix)]
+                break
+        out.add(w)
+    return frozenset(out)
+
+
+def names_present(name: str, phrases: list[str]) -> bool:
+    """Whether the query ``name`` names something a scene with objects described by ``phrases``
+    (their names and descriptions) has: every word of it is in one phrase ("water bottle" in
+    "bottled water", "cereal box" in a cereal's descriptions, "keyboard" in "laptop with a screen and
+    keyboard")."""
+    words = _stems(name)
+    return any(words <= _stems(p) for p in phrases)
+
+
 def absent_objects(scene_name: str, present: list[str], n: int, rng: np.random.Generator) -> list[str]:
-    """``n`` names of other scenes' required objects that scene ``scene_name`` does not contain."""
+    """``n`` names of other scenes' required objects that scene ``scene_name`` does not contain:
+    none :func:`names_present` in ``present`` (the scene's object names and descriptions)."""
     from sim.scene import REQUIRED_OBJECTS
 
-    pool = sorted({o for s, objs in REQUIRED_OBJECTS.items() if s != scene_name for o in objs} - set(present))
+    others = {o for s, objs in REQUIRED_OBJECTS.items() if s != scene_name for o in objs}
+    pool = sorted(o for o in others if not names_present(o, present))
     if len(pool) < n:
         raise ValueError(f"only {len(pool)} absent object names for scene {scene_name!r}, need {n}")
     return [pool[i] for i in rng.choice(len(pool), n, replace=False)]
@@ -159,7 +185,8 @@ def evaluate_recall(
     absent = []
     # a generator of their own: the absent names must not change with how many tries the views took
     absent_rng = np.random.default_rng([s.seed, 1])
-    for name in absent_objects(scene.name, [o.name for o in scene.objects], s.n_absent, absent_rng):
+    phrases = [p for o in scene.objects for p in (o.name, *o.descriptions)]
+    for name in absent_objects(scene.name, phrases, s.n_absent, absent_rng):
         res = query(name)
         latencies.append(res.latency_ms)
         source = res.candidates[0].source if res.candidates else None
@@ -310,6 +337,11 @@ def register_recall(esub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="answer from the language field alone (default: merged with the keyframes' crop evidence)",
     )
+    p.add_argument(
+        "--visible-only",
+        action="store_true",
+        help="only the keyframes that see a crop cluster's point vote on it (EvidenceConfig.visible_only)",
+    )
     p.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
     p.set_defaults(func=run_recall)
 
@@ -368,6 +400,8 @@ def run_recall(args: argparse.Namespace) -> int:
         info["traversal_end"] = ended[0] if ended else None
     settings = RecallSettings(seed=args.seed)
     evidence = None if args.field_only else evidence
+    if evidence is not None and args.visible_only:
+        evidence[0].config = replace(evidence[0].config, visible_only=True)
     result = evaluate_recall(cfg, args.scene, lmap, align, settings, log, evidence)
     result["mapping"] = info
     if args.json:

@@ -14,6 +14,7 @@ from mapping.language.crop_evidence import (
     crop_points,
     index_keyframes,
     join_extents,
+    sees,
     with_crop_evidence,
 )
 from mapping.language.pyramid import PyramidEmbeddings, pyramid_levels
@@ -136,6 +137,48 @@ def test_a_board_wider_than_a_cluster_is_localized_at_its_middle():
     assert len(alone.candidates("mug", poses)) > 1  # the chain the join makes one object of
 
 
+def test_with_visible_only_views_that_do_not_see_the_place_do_not_vote():
+    # An object on a top shelf is recognised from afar; from under it the views' crops near it are of
+    # the shelf below (it is out of their frame) or of the board in front of it: those must not
+    # count as views that saw it and did not recognise it (0.0-0.1 votes sank an olive oil bottle
+    # recognised at 0.87-0.95 from 2-3 m to 0.25).
+    ev, poses = _evidence(3)
+    ev.config = EvidenceConfig(visible_only=True)
+    alone = ev.candidates("mug", poses)[0]
+    depth = np.full((H, W), DEPTH, np.float32)
+    for i, tx in enumerate([1.15, -1.15]):  # the mug 3.5 px beyond the left / right image edge
+        assert not 0 <= _pixel(MUG_AT, tx)[0] <= W - 1
+        ev.add(10 + i, _pyramid([]), depth, K)  # edge crops land within 0.25 m of the mug
+        poses[10 + i] = _pose(tx)
+    occluded = np.full((H, W), DEPTH - 0.25, np.float32)  # a board 0.25 m in front of the mug
+    ev.add(20, _pyramid([]), occluded, K)
+    poses[20] = _pose(0.1)
+    with_them = ev.candidates("mug", poses)[0]
+    assert with_them.score == pytest.approx(alone.score) and with_them.views == alone.views
+    ev.config = EvidenceConfig()  # the default: every view with crops near the place votes
+    assert ev.candidates("mug", poses)[0].score < 0.7 * alone.score
+    ev.config = EvidenceConfig(visible_only=True)
+    # A view that does see the place and sees no mug there still pulls the score down.
+    ev.add(30, _pyramid([]), depth, K)
+    poses[30] = _pose(0.1)
+    assert ev.candidates("mug", poses)[0].score < 0.8 * alone.score
+
+
+def test_sees_needs_the_point_in_front_inside_the_frame_and_unoccluded():
+    ev = CropEvidence(FakeEncoder(), ["object"])
+    depth = np.full((H, W), DEPTH, np.float32)
+    depth[:, :8] = 0.0  # no depth: no occluder either
+    depth[30:, :] = 1.0  # a surface 1 m in front of points at 2 m
+    ev.add(0, _pyramid([]), depth, K)
+    kf, T = ev._kfs[0], np.eye(4)
+    assert sees(kf, T, MUG_AT, 0.2, 0.15)
+    assert not sees(kf, T, -MUG_AT, 0.2, 0.15)  # behind the camera
+    assert sees(kf, T, np.array([-0.85, 0.0, DEPTH]), 0.05, 0.15)  # u = 2.5, in the no-depth band
+    assert not sees(kf, T, np.array([-0.85, 0.0, DEPTH]), 0.4, 0.15)  # a 0.4 m crop there leaves the image
+    assert not sees(kf, T, np.array([0.0, 0.7, DEPTH]), 0.1, 0.15)  # v = 33.5, behind the surface
+    assert sees(kf, T, np.array([0.0, 0.35, 1.1]), 0.1, 0.15)  # v = 32.2, 0.1 m behind it: within occlusion_m
+
+
 def test_join_extents_joins_a_chain_of_equal_scores_only():
     def cand(x: float, y: float, score: float, views: int = 3) -> Candidate:
         return Candidate(np.array([x, y, 1.0]), score, 0.3, 0, "crops", views)
@@ -228,3 +271,5 @@ def test_config_is_validated():
         EvidenceConfig(radius_m=0.0)
     with pytest.raises(ValueError, match="extent_ratio"):
         EvidenceConfig(extent_ratio=0.0)
+    with pytest.raises(ValueError, match="occlusion_m"):
+        EvidenceConfig(occlusion_m=-0.1)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.eval_recall import RecallSettings, absent_objects, project, random_view
+from sim.eval_recall import RecallSettings, absent_objects, names_present, project, random_view
 from sim.ground_truth import object_box_3d
 from sim.scene import REQUIRED_OBJECTS, load_scene
 
@@ -67,3 +67,16 @@ def test_absent_objects_come_from_other_scenes_only():
     assert len(set(names)) == 10 and not set(names) & set(present)
     with pytest.raises(ValueError, match="absent object names"):
         absent_objects("kitchen", present, 10_000, np.random.default_rng(0))
+
+
+def test_absent_objects_are_not_present_under_another_name():
+    """The grocery has "bottled water" and cereals described as "cereal box": neither "water bottle"
+    nor "cereal box" is absent there, whatever the draw."""
+    scene = load_scene("grocery")
+    phrases = [p for o in scene.objects for p in (o.name, *o.descriptions)]
+    assert names_present("water bottle", phrases) and names_present("cereal box", phrases)
+    assert names_present("paper towel roll", phrases)  # "pack of paper towel rolls"
+    assert not names_present("printer", phrases) and not names_present("red mug", phrases)
+    for seed in range(20):
+        names = absent_objects("grocery", phrases, 10, np.random.default_rng(seed))
+        assert not {"water bottle", "cereal box", "paper towel roll"} & set(names)

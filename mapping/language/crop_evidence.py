@@ -18,8 +18,10 @@ themselves are ready within a second of each keyframe, so a query also reads the
   reaches ``min_relevancy``), so one view alone, however confident, scores at most 1 / ``min_views``
   of a consistent multi-view detection, and views that see the place without recognising it pull
   the score down (a 9 cm salt shaker scored 0.85-0.97 in 18 of the 27 views within 1.45 m of it and
-  mostly under 0.3 from farther: 0.36 in all); its point is the relevancy-weighted mean of its
-  crops' points (weights relevancy / side^2: smaller crops place it more precisely);
+  mostly under 0.3 from farther: 0.36 in all); with ``visible_only`` only the keyframes that
+  :func:`sees` the point vote (the views under an object on a top shelf, which is out of their frame,
+  do not: measured in docs/language.md, not the default); its point is the relevancy-weighted mean of
+  its crops' points (weights relevancy / side^2: smaller crops place it more precisely);
 - an object larger than a cluster (a 1.8 m whiteboard) is a chain of clusters of nearly one score:
   clusters scoring within ``extent_ratio`` of a better one and within ``extent_link_m`` of it join
   it, and the joined candidate's point is the score-weighted mean of theirs, the object's middle
@@ -51,7 +53,10 @@ class EvidenceConfig:
     the window (a fraction of the crop's side, at least 3 px) whose nearest valid depth places a crop's
     centre; max_candidates per query; extent_ratio / extent_link_m: a cluster scoring at least
     ``extent_ratio`` times a better one, within ``extent_link_m`` of it or of a cluster joined to it,
-    is part of the same object (see the module docstring)."""
+    is part of the same object; visible_only: only the keyframes that :func:`sees` a cluster's point
+    vote on it (off by default: measured, not adopted; docs/language.md); occlusion_m: a keyframe
+    whose depth at a cluster's pixel is this much nearer than the cluster does not see it (see the
+    module docstring)."""
 
     radius_m: float = 0.3
     min_views: int = 3
@@ -61,12 +66,16 @@ class EvidenceConfig:
     max_crops: int = 4096  # best crops clustered per query
     extent_ratio: float = 0.95
     extent_link_m: float = 0.6
+    visible_only: bool = False
+    occlusion_m: float = 0.15
 
     def __post_init__(self) -> None:
         if self.radius_m <= 0 or self.min_views < 1 or self.max_candidates < 1 or self.max_crops < 1:
             raise ValueError(f"invalid EvidenceConfig {self}")
         if not 0 < self.extent_ratio <= 1 or self.extent_link_m < 0:
             raise ValueError(f"EvidenceConfig.extent_ratio must be in (0, 1], extent_link_m >= 0: {self}")
+        if self.occlusion_m < 0:
+            raise ValueError(f"EvidenceConfig.occlusion_m must be >= 0, got {self.occlusion_m}")
         if not 0 <= self.depth_window <= 1:
             raise ValueError(f"EvidenceConfig.depth_window must be in [0, 1], got {self.depth_window}")
 
@@ -77,6 +86,29 @@ class _Keyframe:
     neg_max: torch.Tensor  # (n,) float32, max_i phi . c_i
     points_cam: np.ndarray  # (n, 3) float32, camera frame
     size_m: np.ndarray  # (n,) float32, crop side at its depth
+    depth: np.ndarray  # (h/2, w/2) float16 metres (0 = none): what the view sees, for visibility
+    K: np.ndarray  # (3, 3) float64, intrinsics of ``depth``
+
+
+def sees(
+    kf: _Keyframe, T_world_cam: np.ndarray, point: np.ndarray, side_m: float, occlusion_m: float
+) -> bool:
+    """Whether keyframe ``kf`` (pose T_world_cam (4, 4)) sees the world ``point`` (3,) with a crop of
+    side ``side_m`` centred on it: in front of the camera, a crop of that side around its projection
+    inside the image, and no surface more than ``occlusion_m`` nearer at that pixel (no depth there
+    counts as no occluder)."""
+    R, t = T_world_cam[:3, :3], T_world_cam[:3, 3]
+    p = R.T @ (np.asarray(point, np.float64) - t)
+    if p[2] <= 1e-3:
+        return False
+    K = kf.K
+    u, v = K[0, 0] * p[0] / p[2] + K[0, 2], K[1, 1] * p[1] / p[2] + K[1, 2]
+    h, w = kf.depth.shape
+    half = min(0.5 * side_m * K[1, 1] / p[2], 0.25 * h)
+    if not (half - 0.5 <= u <= w - 0.5 - half and half - 0.5 <= v <= h - 0.5 - half):
+        return False
+    d = float(kf.depth[int(round(v)), int(round(u))])
+    return not (0 < d < p[2] - occlusion_m)
 
 
 def crop_points(
@@ -132,7 +164,12 @@ class CropEvidence:
         """Index keyframe ``kf_id``'s crops (see :func:`crop_points`)."""
         emb, pts, size = crop_points(pyr, depth, K, self.config.depth_window)
         neg_max = (emb @ self.negatives.T).max(dim=1).values if len(emb) else torch.zeros(0)
-        self._kfs[kf_id] = _Keyframe(emb.to(torch.float16), neg_max.float(), pts, size)
+        # Half resolution is enough to tell a shelf board in front of an object (a quarter of the memory).
+        small = np.ascontiguousarray(depth[::2, ::2]).astype(np.float16)
+        Ks = np.asarray(K, np.float64).copy()
+        Ks[:2] /= 2.0
+        Ks[:2, 2] -= 0.25  # pixel centres: u_half = (u + 0.5) / 2 - 0.5
+        self._kfs[kf_id] = _Keyframe(emb.to(torch.float16), neg_max.float(), pts, size, small, Ks)
 
     def _text(self, text: str) -> torch.Tensor:
         if text not in self._texts:
@@ -147,12 +184,13 @@ class CropEvidence:
         skipped)."""
         c = self.config
         q = self._text(text)
-        rel, pts, size, kf = [], [], [], []
+        rel, pts, size, kf, views = [], [], [], [], []
         for kf_id, e in self._kfs.items():
             T = poses.get(kf_id)
             if T is None or len(e.emb) == 0:
                 continue
             T = np.asarray(T, np.float64)
+            views.append((e, T))
             rel.append(relevancy_from_dots(e.emb.float() @ q, e.neg_max).numpy())
             pts.append(e.points_cam @ T[:3, :3].T + T[:3, 3])
             size.append(e.size_m)
@@ -186,6 +224,11 @@ class CropEvidence:
             best = np.zeros(len(rel))
             np.maximum.at(best, kf_a[look], rel_a[look])
             seeing = np.unique(kf_a[look])
+            if c.visible_only:
+                # Crops near the place in a view where it is out of the frame or behind a shelf
+                # board are of something else (an object on a top shelf, recognised from 2-3 m, got
+                # 0.0-0.1 votes from the views under it).
+                seeing = np.array([k for k in seeing if sees(*views[k], point, side, c.occlusion_m)], int)
             score = float(best[seeing].mean()) if len(seeing) else 0.0
             agree = int((best[seeing] >= c.min_relevancy).sum())
             score *= min(1.0, agree / c.min_views)
