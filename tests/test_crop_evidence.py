@@ -177,6 +177,7 @@ def test_sees_needs_the_point_in_front_inside_the_frame_and_unoccluded():
     assert not sees(kf, T, np.array([-0.85, 0.0, DEPTH]), 0.4, 0.15)  # a 0.4 m crop there leaves the image
     assert not sees(kf, T, np.array([0.0, 0.7, DEPTH]), 0.1, 0.15)  # v = 33.5, behind the surface
     assert sees(kf, T, np.array([0.0, 0.35, 1.1]), 0.1, 0.15)  # v = 32.2, 0.1 m behind it: within occlusion_m
+    assert sees(kf, T, np.array([0.975, 0.975, DEPTH]), 0.0, 1.5)  # the last pixel (39, 39): in range
 
 
 def test_join_extents_joins_a_chain_of_equal_scores_only():

@@ -107,7 +107,7 @@ def sees(
     half = min(0.5 * side_m * K[1, 1] / p[2], 0.25 * h)
     if not (half - 0.5 <= u <= w - 0.5 - half and half - 0.5 <= v <= h - 0.5 - half):
         return False
-    d = float(kf.depth[int(round(v)), int(round(u))])
+    d = float(kf.depth[min(int(round(v)), h - 1), min(int(round(u)), w - 1)])
     return not (0 < d < p[2] - occlusion_m)
 
 
@@ -167,8 +167,7 @@ class CropEvidence:
         # Half resolution is enough to tell a shelf board in front of an object (a quarter of the memory).
         small = np.ascontiguousarray(depth[::2, ::2]).astype(np.float16)
         Ks = np.asarray(K, np.float64).copy()
-        Ks[:2] /= 2.0
-        Ks[:2, 2] -= 0.25  # pixel centres: u_half = (u + 0.5) / 2 - 0.5
+        Ks[:2] /= 2.0  # [::2] keeps every other pixel: full-resolution pixel 2i is pixel i
         self._kfs[kf_id] = _Keyframe(emb.to(torch.float16), neg_max.float(), pts, size, small, Ks)
 
     def _text(self, text: str) -> torch.Tensor:
