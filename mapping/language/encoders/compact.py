@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load, save_file
 from torch import nn
 
 from mapping.language.encoders.base import check_crops, check_texts, l2_normalize, resize_crops
@@ -140,8 +140,9 @@ class CompactEncoder:
             self.dim = int(meta["dim"])
         except (KeyError, ValueError) as e:
             raise ValueError(f"{path}: not a compact encoder weights file (metadata {meta})") from e
-        self.name = f"compact:{path.stem}:{hashlib.sha256(path.read_bytes()).hexdigest()[:12]}"
-        state = load_file(str(path))
+        data = path.read_bytes()  # read once: hashed for the name, then parsed
+        self.name = f"compact:{path.stem}:{hashlib.sha256(data).hexdigest()[:12]}"
+        state = load(data)
         self.device = torch.device(device or "cpu")
         tower = ImageTower(self.dim, channels)
         tower.load_state_dict({k[len("image.") :]: v for k, v in state.items() if k.startswith("image.")})
