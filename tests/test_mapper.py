@@ -183,7 +183,10 @@ def check_tracking_log(mapper, events, csv_path: Path, odometry: list[float]) ->
         assert float(row["x"]) == pytest.approx(T[0, 3], abs=1e-4)
         assert float(row["yaw"]) == pytest.approx(np.arctan2(T[1, 0], T[0, 0]), abs=1e-4)
         assert row["source"] == e.track.source and row["loss_reason"] == (e.track.loss_reason or "")
-        assert (row["odom_x"] != "") == _wheel_covered(odometry, e.track.stamp, gap), row
+        # Before the bag's first wheel reading, whether the tracker has it yet depends on which of the
+        # two messages the player delivered first (a clean-clone CI run saw both).
+        if not (odometry and e.track.stamp < odometry[0]):
+            assert (row["odom_x"] != "") == _wheel_covered(odometry, e.track.stamp, gap), row
         if e.backend_keyframe is None:
             assert row["backend_keyframe"] == row["opt_x"] == ""
         else:
