@@ -4,13 +4,15 @@ Asserted throughout: the limits hold at the drives (see ``check_limits``); after
 both drives have begun to stop within ``command_timeout_s`` of the moment the fault became detectable
 and the driver latched the matching typed fault; no exception other than the typed hardware faults
 reaches the caller, and none is raised on any thread; no fault is latched that was not injected,
-except a heartbeat loss right after the emulator host itself stalled past the heartbeat deadline (the
-VM froze: the emulated drives could not send; at most two per run, each reported).
+except a heartbeat loss right after the emulator itself was held up past the heartbeat deadline (its
+host thread stalled, or its drives sent their heartbeats that late: the VM froze; at most two per run,
+each reported).
 The short run (~20 s) is in the default suite, the long one (3 min) is marked slow.
 """
 
 from __future__ import annotations
 
+import gc
 import random
 import threading
 import time
@@ -44,6 +46,7 @@ class SoakStats:
     # Heartbeats lost while the emulator host itself stalled (the emulated drives could not send them:
     # the VM or process froze), not a driver error; reported, not failed.
     host_stalls: list[str] = field(default_factory=list)
+    late_heartbeats: dict[str, str] = field(default_factory=dict)  # per drive: how many, the latest
 
 
 def _soak(robot_cfg, duration_s: float, seed: int) -> tuple[SoakStats, dict[str, float]]:
@@ -56,6 +59,12 @@ def _soak(robot_cfg, duration_s: float, seed: int) -> tuple[SoakStats, dict[str,
     thread_errors: list[BaseException] = []
     old_hook = threading.excepthook
     threading.excepthook = lambda args: thread_errors.append(args.exc_value)
+    # As in the robot's process (sim/remote.py): the heap so far stays out of the cyclic collector. A
+    # full collection of a test session's heap (torch, MuJoCo, hundreds of tests' objects) can stop
+    # every thread for 100-200 ms; CI's whole-suite run once saw a heartbeat loss 27 ms past the timeout
+    # that the host thread's stall check missed (a collection is the likely cause, not established).
+    gc.collect()
+    gc.freeze()
     try:
         with make_rig(robot_cfg) as rig:
             base = rig.base
@@ -97,14 +106,10 @@ def _soak(robot_cfg, duration_s: float, seed: int) -> tuple[SoakStats, dict[str,
                     next_event = time.monotonic() + rng.uniform(1.0, 2.5)
                 elif episode is None and base.status().state is DriveState.FAULT:
                     fault = base.status().fault or "?"
-                    h = rig.host.stats
-                    starved = (
-                        isinstance(base.safety.fault, HeartbeatLost)
-                        and h.last_stall_at is not None
-                        and time.monotonic() - h.last_stall_at < 1.0
-                        and h.last_stall_s >= hb_timeout - hb_period
+                    starved = isinstance(base.safety.fault, HeartbeatLost) and _starved(
+                        rig, fault, hb_timeout, hb_period
                     )
-                    (stats.host_stalls if starved else stats.spurious).append(fault)
+                    (stats.host_stalls if starved else stats.spurious).append(f"{fault} [{_timing(rig)}]")
                     base.reset()
                 if now >= next_target:
                     roll = rng.random()
@@ -132,14 +137,59 @@ def _soak(robot_cfg, duration_s: float, seed: int) -> tuple[SoakStats, dict[str,
             elif episode is not None:
                 base.reset_estop()
             figures = check_limits(rig, robot_cfg)
+            for side, emu in emus.items():
+                late = [dt for _, dt in emu.late_heartbeats]
+                if late:
+                    stats.late_heartbeats[side] = f"{len(late)}, up to {max(late) * 1000:.0f} ms late"
             assert base._loop_thread is not None and base._loop_thread.is_alive()
             for emu in emus.values():
                 assert emu.protocol_errors == []
             rig.host.check()
     finally:
         threading.excepthook = old_hook
+        gc.unfreeze()
     assert thread_errors == []
     return stats, figures
+
+
+def _starved(rig, fault: str, hb_timeout: float, hb_period: float, window_s: float = 3.0) -> bool:
+    """Whether a heartbeat loss just reported follows from the emulator being held up, not the driver.
+
+    Either the emulator host thread stalled past the heartbeat deadline, or the emulated drive's own
+    heartbeat producer (its I/O thread) sent a beat so late that, with the one before it, the gap
+    reached the timeout (less 50 ms of delivery slack). ``window_s`` covers a loss noticed only when
+    an e-stop episode ends.
+    """
+    now = time.monotonic()
+    h = rig.host.stats
+    if (
+        h.last_stall_at is not None
+        and now - h.last_stall_at < window_s
+        and h.last_stall_s >= hb_timeout - hb_period
+    ):
+        return True
+    emu = rig.left if fault.startswith("left") else rig.right
+    return any(
+        now - at < window_s and late + hb_period >= hb_timeout - 0.05
+        for at, late in list(emu.late_heartbeats)
+    )
+
+
+def _timing(rig) -> str:
+    """What the emulators' side saw just now, to tell a driver error from a held-up process."""
+    now, h = time.monotonic(), rig.host.stats
+    beats = {
+        side: "never"
+        if emu.last_heartbeat_at is None
+        else f"{(now - emu.last_heartbeat_at) * 1000:.0f} ms ago"
+        for side, emu in (("left", rig.left), ("right", rig.right))
+    }
+    stall = (
+        "none"
+        if h.last_stall_at is None
+        else f"{h.last_stall_s * 1000:.0f} ms, {now - h.last_stall_at:.1f} s ago"
+    )
+    return f"last heartbeat sent: {beats}; host: last stall {stall}, longest tick {h.max_dt * 1000:.0f} ms"
 
 
 def _end_fault(base, rig, episode: dict, timeout: float, stats: SoakStats) -> None:
@@ -177,7 +227,7 @@ def _report(stats: SoakStats, figures: dict[str, float]) -> str:
         f"commands {stats.commands}, refused {dict(stats.refused)}, faults {dict(stats.faults)}, "
         f"e-stops {stats.estops}, gaps {stats.gaps}, stop latency {lat}, "
         f"heartbeats lost in emulator stalls {stats.host_stalls}, "
-        + ", ".join(f"{k} {v:.3f}" for k, v in figures.items())
+        f"late heartbeats {stats.late_heartbeats}, " + ", ".join(f"{k} {v:.3f}" for k, v in figures.items())
     )
 
 

@@ -222,6 +222,9 @@ class Cia402DriveEmulator:
         self.emcy_sent: list[tuple[float, int]] = []
         self.state_log: deque[tuple[float, DriveState]] = deque(maxlen=10_000)
         self.last_heartbeat_at: float | None = None
+        # (sent at, seconds after it was due) for heartbeats sent over one period late: the emulator
+        # itself was held up (CPU, VM), so a heartbeat loss the driver reports then is not its error.
+        self.late_heartbeats: deque[tuple[float, float]] = deque(maxlen=1_000)
         self.motion_stop_at: float | None = None  # since when it is not driving (None while driving)
         self.standstill_at: float | None = None  # since when the wheel is at rest (None while moving)
         self.max_observed_acceleration = 0.0  # counts/s^2, the largest |dv/dt| of any update
@@ -897,10 +900,13 @@ class Cia402DriveEmulator:
     def _run_timers(self, now: float) -> None:
         if self._next_heartbeat is not None and now >= self._next_heartbeat:
             period = int(self._od[(0x1017, 0)].value) / 1000.0
+            late = now - self._next_heartbeat
             self._next_heartbeat = max(self._next_heartbeat + period, now) if period else None
             if "heartbeat_lost" not in self._faults and not self._bus_off:
                 self._send(0x700 + self.node_id, bytes([self._nmt]))
                 self.last_heartbeat_at = now
+                if late > period:
+                    self.late_heartbeats.append((now, late))
         if self._nmt != NMT_OPERATIONAL:
             return
         for k in range(2):
