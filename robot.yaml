@@ -114,13 +114,19 @@ navigation:
   floor_max_z_m: 0.05          # a Gaussian centred below this is floor, however round (fresh depth seeds)
   obstacle_splat_radius_m: 0.05  # cap on an obstacle Gaussian's xy footprint (round seeds reach ~0.15 m;
                                # the footprint inflation closes the gaps between sparse seeds)
-  min_obstacle_gaussians: 2    # obstacle Gaussians a cell needs to be occupied: a lone floater's 0.3 m
-                               # inflation cut a grocery aisle off from the rest of the map
+  min_obstacle_gaussians: 2    # obstacle Gaussians a cell needs within obstacle_cluster_m (one covering it)
+                               # to be occupied: a lone floater's 0.3 m inflation cut a grocery aisle off
+  obstacle_cluster_m: 0.20     # ... so a line of sparse seeds on a thin shelf board's edge counts (its cells
+                               # had read free: floor footprints reach under it), a lone floater does not
   floor_splat_radius_m: 0.30   # cap on a floor Gaussian's footprint (free evidence; obstacles win over it)
   trail_free_radius_m: 0.25    # disc around each past robot position marked free (< footprint: pose error)
   path_clearance_m: 0.10       # plans keep this much beyond the footprint from mapped obstacles where the room
                                # allows (a path at exactly the footprint radius scraped a dining chair, which
                                # turned the base 15 deg unseen by the wheels); tighter gaps: the footprint alone
+  path_centring_m: 0.35        # then the path is pushed this far inside the inflated free space where the room
+                               # allows (a grocery aisle's middle): RRTConnect's paths hug the inflation edge,
+                               # and on six grocery maps the base would have passed a median 0.15 m from the
+                               # shelves beyond its footprint (0.30 m centred; docs/navigation.md)
   footprint_padding_m: 0.05    # obstacles are inflated by the footprint plus this: mapped furniture edges lie
                                # a few cm inside the real ones (edge seeds, 5 cm cells), and a standoff at the
                                # bare footprint's edge left the base touching a dining table for 69 s

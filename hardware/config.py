@@ -229,12 +229,14 @@ class Navigation(_Strict):
     standoff_extra_m: NonNegFloat
     standoff_clearance_m: NonNegFloat
     path_clearance_m: NonNegFloat
+    path_centring_m: NonNegFloat
     footprint_padding_m: NonNegFloat
     min_opacity: Annotated[float, Field(ge=0, le=1)]
     extent_sigma: PosFloat
     floor_max_z_m: NonNegFloat
     obstacle_splat_radius_m: PosFloat
     min_obstacle_gaussians: Annotated[int, Field(ge=1)]
+    obstacle_cluster_m: NonNegFloat
     floor_splat_radius_m: PosFloat
     trail_free_radius_m: PosFloat
     blind_radius_m: PosFloat

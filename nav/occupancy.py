@@ -200,6 +200,20 @@ def _footprints(
     return axes, semi
 
 
+def _count_within(grid: OccupancyGrid, xy: np.ndarray, radius_m: float) -> np.ndarray:
+    """(H, W) int32: how many of the points ``xy`` (N, 2) lie in a cell whose centre is within
+    ``radius_m`` (rounded to whole cells) of each cell's centre; each point counts once per cell."""
+    h, w = grid.data.shape
+    rc = grid.world_to_cell(xy)
+    rc = rc[grid.in_bounds(rc)]
+    per_cell = np.bincount(rc[:, 0] * w + rc[:, 1], minlength=h * w).reshape(h, w).astype(np.float32)
+    r = int(np.floor(radius_m / grid.resolution + 0.5))
+    off = np.arange(-r, r + 1)
+    disc = (off[:, None] ** 2 + off[None, :] ** 2 <= r * r + 1e-6).astype(np.float32)
+    summed = cv2.filter2D(per_cell, -1, disc, borderType=cv2.BORDER_CONSTANT)
+    return np.rint(summed).astype(np.int32)
+
+
 def _splat(
     grid: OccupancyGrid, target: np.ndarray, means_xy: np.ndarray, axes: np.ndarray, semi: np.ndarray
 ) -> None:
@@ -264,9 +278,10 @@ def grid_from_gaussians(
     ``obstacle_splat_radius_m``) occupied; one entirely below the band, or with its mean below
     ``floor_max_z_m`` whatever its size (the floor), marks its footprint (capped at
     ``floor_splat_radius_m``) free; one entirely above the band (ceiling) is ignored. A cell is
-    occupied when at least ``min_obstacle_gaussians`` obstacle footprints cover it: surfaces are
-    covered many times over, while a lone floater, inflated by the footprint, would wall off a
-    passage.
+    occupied when ``min_obstacle_gaussians`` obstacle footprints cover it, or one does and that many
+    obstacle Gaussians are centred within ``obstacle_cluster_m`` of it: surfaces are covered many
+    times over and a thin shelf board's edge seen from afar carries a line of sparse seeds (both
+    count), while a lone floater (it does not), inflated by the footprint, would wall off a passage.
 
     ``free_xy`` (M, 2): places the robot's centre has been; a disc of
     ``nav_cfg.trail_free_radius_m`` around each is free where no Gaussian says occupied (the floor
@@ -324,9 +339,11 @@ def grid_from_gaussians(
     ):
         axes, semi = _footprints(cov[sel, :2, :2], k, res, cap)
         _splat(grid, target, means[sel, :2], axes, semi)
+    nearby = _count_within(grid, means[obstacle, :2], nav_cfg.obstacle_cluster_m)
     if len(free_xy):
         discs = np.full((len(free_xy), 2), nav_cfg.trail_free_radius_m)
         _splat(grid, free, free_xy, np.broadcast_to(np.eye(2), (len(free_xy), 2, 2)), discs)
     grid.data[free > 0] = FREE
-    grid.data[occupied >= nav_cfg.min_obstacle_gaussians] = OCCUPIED
+    need = nav_cfg.min_obstacle_gaussians
+    grid.data[(occupied >= need) | ((occupied > 0) & (nearby >= need))] = OCCUPIED
     return grid

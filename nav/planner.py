@@ -212,3 +212,66 @@ def _ompl_plan(
 def _states(path: og.PathGeometric) -> np.ndarray:
     """(M, 2) xy of a PathGeometric's states."""
     return np.array([(st[0], st[1]) for st in path.getStates()], float).reshape(-1, 2)
+
+
+def centre_path(
+    grid: OccupancyGrid,
+    path: np.ndarray,
+    target_m: float,
+    *,
+    step_m: float = 0.10,
+    iterations: int = 40,
+) -> np.ndarray:
+    """Push a planned path (M, 2) away from the non-traversable cells of ``grid`` (the inflated grid it
+    was planned on) until each point is ``target_m`` inside the free space, where the room allows.
+
+    RRTConnect's simplified path hugs the inflation's edge: the base's centre then passes exactly the
+    footprint (plus padding) from the furniture, and a few centimetres of pose error, path following
+    or a thin shelf board mapped short put it against them. This moves the path up the free space's
+    distance field (toward a corridor's middle), half a cell per iteration, with a little smoothing
+    so it stays a drivable curve. Its ends stay put (the robot, a standoff), and so does a start
+    escape (:func:`plan_path`: the points before the first free one). A point moves only onto a
+    free cell and never to lower clearance than it had (or ``target_m``), so the result never gets
+    closer to obstacles than the input; if it is not clear (checked every half cell) the input path
+    is returned. Returns (K, 2) points about ``step_m`` apart, ends included.
+    """
+    path = np.asarray(path, float).reshape(-1, 2)
+    if target_m <= 0 or len(path) < 2:
+        return path
+    ok = traversable_mask(grid)
+    clear = grid.clearance()
+    gy, gx = np.gradient(clear)
+    dense = densify(path, step_m)
+    on_free = lookup_cells(grid, ok, dense) > 0
+    if not on_free.any():
+        return path
+    first = int(np.argmax(on_free))
+    escape, pts = dense[:first], dense[first:].copy()
+    if len(pts) < 3:
+        return path
+    cap = 0.5 * grid.resolution  # largest push per iteration: a rough distance field stays stable
+    for _ in range(iterations):
+        p = pts[1:-1].copy()
+        c = lookup_cells(grid, clear, p)
+        g = np.stack([lookup_cells(grid, gx, p), lookup_cells(grid, gy, p)], axis=1)
+        norm = np.linalg.norm(g, axis=1, keepdims=True)
+        uphill = np.where(norm > 1e-9, g / np.maximum(norm, 1e-9), 0.0)
+        push = uphill * np.clip(target_m - c, 0.0, cap)[:, None]
+        smooth = 0.5 * (0.5 * (pts[:-2] + pts[2:]) - p)  # halfway to the neighbours' midpoint
+        new = p + push + smooth
+        free = lookup_cells(grid, ok, new) > 0
+        accept = free & (lookup_cells(grid, clear, new) >= np.minimum(c, target_m) - 1e-9)
+        if not accept.any():
+            break
+        pts[1:-1][accept] = new[accept]
+    return np.vstack([escape, pts]) if path_clear(grid, ok, pts) else path
+
+
+def lookup_cells(grid: OccupancyGrid, field: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Values of ``field`` (H, W), a per-cell array of ``grid``, at points xy (N, 2): (N,) float,
+    0 outside the grid."""
+    rc = grid.world_to_cell(xy)
+    inside = grid.in_bounds(rc)
+    out = np.zeros(len(xy))
+    out[inside] = field[rc[inside, 0], rc[inside, 1]]
+    return out

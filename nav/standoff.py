@@ -184,3 +184,29 @@ def _robot_region(grid: OccupancyGrid, labels: np.ndarray, free: np.ndarray, rob
         return -1
     nearest = cells[np.argmin(((grid.cell_to_world(cells) - robot) ** 2).sum(axis=1))]
     return int(labels[nearest[0], nearest[1]])
+
+
+def roomiest_near(
+    grid: OccupancyGrid, allowed: np.ndarray, xy: np.ndarray, radius_m: float, target_m: float
+) -> np.ndarray:
+    """(2,) the centre of the ``allowed`` (H, W) bool cell within ``radius_m`` of ``xy`` (2,) with the
+    most clearance in ``grid`` (:meth:`OccupancyGrid.clearance`, counted up to ``target_m`` and to a
+    cell's precision), the nearest such; ``xy`` itself when no allowed cell is that near.
+
+    A stop chosen for what it sees (a viewpoint, a frontier's free cell) often lies right at the
+    inflation's edge; the base scans there turning in place, so pose or map error of a few
+    centimetres puts it against the furniture, while a cell 0.3 m over, in the aisle's middle, sees
+    the same."""
+    xy = np.asarray(xy, float).reshape(2)
+    cells = np.argwhere(allowed)
+    if len(cells) == 0:
+        return xy
+    centres = grid.cell_to_world(cells)
+    d = np.linalg.norm(centres - xy, axis=1)
+    near = d <= radius_m
+    if not near.any():
+        return xy
+    clear = grid.clearance()[cells[near, 0], cells[near, 1]]
+    room = np.floor(np.minimum(clear, target_m) / grid.resolution + 1e-6)  # in whole cells
+    best = np.lexsort((d[near], -room))[0]
+    return centres[near][best]

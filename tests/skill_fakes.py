@@ -285,6 +285,7 @@ class FakeWorldModel:
         self.error: BaseException | None = None
         self.pose_available = True
         self.frames_available = True
+        self.frame_waits: list[float] = []  # timeout_s of each wait_for_frames call
         self.starts = self.stops = 0
         self.queries: list[str] = []
         self.plans_seen = 0
@@ -363,6 +364,7 @@ class FakeWorldModel:
         return View(frame, T @ self.cfg.T_base_cam(camera, h), h)
 
     def wait_for_frames(self, n: int, timeout_s: float) -> bool:
+        self.frame_waits.append(timeout_s)
         return self.frames_available
 
 

@@ -116,6 +116,18 @@ def test_a_lone_floater_occupies_no_cell_a_surface_does(robot_cfg):
     assert int(pair.values_at(np.array(at[:2]))) == OCCUPIED  # two at one place: a surface, e.g. a post
 
 
+def test_sparse_seeds_along_a_board_edge_occupy_their_cells_two_lone_floaters_do_not(robot_cfg):
+    nav = robot_cfg.navigation
+    assert nav.obstacle_cluster_m == pytest.approx(0.20)
+    step = 0.15  # a thin board's edge seen from afar: single seeds, each cell covered by one
+    edge = [(1.0 + step * i, 1.0, 0.12) for i in range(5)]
+    g = grid_from_gaussians(gaussians(edge, scale=0.01), nav, bounds=BOUNDS)
+    assert all(int(g.values_at(np.array(p[:2]))) == OCCUPIED for p in edge)
+    apart = [(1.0, 1.0, 0.8), (1.0 + nav.obstacle_cluster_m + 0.15, 1.0, 0.8)]
+    g = grid_from_gaussians(gaussians(apart, scale=0.01), nav, bounds=BOUNDS)
+    assert (g.data == OCCUPIED).sum() == 0
+
+
 def test_robot_trail_is_free_but_never_overrides_obstacles(robot_cfg):
     nav = robot_cfg.navigation
     snap = box((2.0, 1.0, 0.2), (2.2, 1.2, 0.6))

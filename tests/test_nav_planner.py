@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from nav.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
-from nav.planner import densify, path_clear, plan_path, traversable_mask
+from nav.planner import centre_path, densify, path_clear, plan_path, traversable_mask
 
 RES = 0.05
 FOOTPRINT = 0.30
@@ -48,6 +48,51 @@ def test_plans_around_a_wall_with_footprint_clearance():
     assert clearance(raw, r.path) >= FOOTPRINT - RES
     length = np.linalg.norm(np.diff(r.path, axis=0), axis=1).sum()
     assert length < 1.3 * (np.hypot(2.0, 2.0 + FOOTPRINT) * 2)  # simplified: no wild detours
+
+
+def aisle(width_m: float = 1.3) -> OccupancyGrid:
+    """A 6 m room split by two 4 m shelves along x with a ``width_m`` aisle between them (y 2 +- w/2)."""
+    data = room().data.copy()
+    lo, hi = int(round((2.0 - width_m / 2) / RES)), int(round((2.0 + width_m / 2) / RES))
+    data[lo - 10 : lo, 20:100] = OCCUPIED
+    data[hi : hi + 10, 20:100] = OCCUPIED
+    return OccupancyGrid(data, RES, (0.0, 0.0))
+
+
+def test_centring_moves_an_aisle_path_to_the_middle_and_never_closer_to_obstacles():
+    raw = aisle(1.3)
+    inflated = raw.inflate(FOOTPRINT)
+    # A path along the aisle at the inflation's edge (what a shortest path does), ends in the middle.
+    edge_y = 2.0 - 0.65 + FOOTPRINT + RES
+    path = np.array([[0.5, 2.0], [1.5, edge_y], [4.5, edge_y], [5.5, 2.0]])
+    assert path_clear(inflated, traversable_mask(inflated), path)
+    out = centre_path(inflated, path, target_m=0.35)
+    assert np.allclose(out[0], path[0]) and np.allclose(out[-1], path[-1])
+    assert path_clear(inflated, traversable_mask(inflated), out)
+    in_aisle = out[(out[:, 0] > 2.0) & (out[:, 0] < 4.0)]
+    assert np.abs(in_aisle[:, 1] - 2.0).max() <= 1.5 * RES  # the aisle's middle, not its edge
+    assert clearance(raw, out) >= min(clearance(raw, path), 0.4)  # the ends: 0.425 m from the west wall
+    assert clearance(raw, in_aisle) >= 0.65 - 1.5 * RES  # was 0.375: the footprint plus a cell
+    length = lambda p: np.linalg.norm(np.diff(p, axis=0), axis=1).sum()  # noqa: E731
+    assert length(out) < 1.05 * length(path)
+    # Where the room allows less than the target, the path still passes (the middle of a tight gap).
+    tight = aisle(0.9).inflate(FOOTPRINT)
+    path = np.array([[0.5, 2.0], [5.5, 2.0]])
+    out = centre_path(tight, path, target_m=0.35)
+    assert path_clear(tight, traversable_mask(tight), out) and np.abs(out[:, 1] - 2.0).max() <= 1.5 * RES
+
+
+def test_centring_keeps_a_start_escape_and_leaves_a_path_alone_without_a_target():
+    raw = aisle(1.3)
+    inflated = raw.inflate(FOOTPRINT)
+    start = np.array([3.0, 2.0 - 0.65 + 0.2])  # in the inflation zone, 0.2 m from the shelf
+    r = plan_path(inflated, start, (5.5, 2.0), raw=raw)
+    assert r.ok
+    out = centre_path(inflated, r.path, target_m=0.35)
+    assert np.allclose(out[0], start) and np.allclose(out[-1], (5.5, 2.0))
+    first_free = np.argmax(inflated.values_at(out) == FREE)
+    assert path_clear(inflated, traversable_mask(inflated), out[first_free:])
+    assert np.array_equal(centre_path(inflated, r.path, target_m=0.0), r.path)
 
 
 def test_straight_line_when_the_way_is_open():

@@ -10,7 +10,7 @@ import pytest
 from nav.frontier import find_frontiers, frontier_mask
 from nav.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from nav.planner import plan_path
-from nav.standoff import floor_lookout, line_of_sight, standoff_goal, unseen_standoff_poses
+from nav.standoff import floor_lookout, line_of_sight, roomiest_near, standoff_goal, unseen_standoff_poses
 
 RES = 0.05
 
@@ -220,3 +220,19 @@ def test_a_floor_lookout_sees_the_floor_past_the_island_not_through_it():
         floor_lookout(raw.inflate(0.35), raw, raw.cell_to_world(np.array([[60, 60]])), robot, (1.3, 2.0))
         is None
     )
+
+
+def test_a_stop_at_the_inflation_edge_moves_to_the_aisles_middle():
+    g = room(8.0, 5.0)
+    fill(g, 1.0, 1.0, 5.0, 1.9)  # two shelves, a 1.3 m aisle between them (y 1.9 - 3.2)
+    fill(g, 1.0, 3.2, 5.0, 4.1)
+    inflated = g.inflate(0.35)
+    allowed = inflated.data == FREE
+    edge = np.array([3.0, 1.9 + 0.35 + 0.05])  # the first free cells past the inflation
+    moved = roomiest_near(inflated, allowed, edge, 0.4, 0.35)
+    assert abs(moved[1] - 2.55) <= 0.05 and abs(moved[0] - 3.0) <= 0.05
+    assert inflated.clearance()[tuple(inflated.world_to_cell(moved))] > 0.2
+    # Only allowed cells count, and with none within reach the stop stays where it was.
+    assert np.array_equal(roomiest_near(inflated, np.zeros_like(allowed), edge, 0.4, 0.35), edge)
+    in_open = np.array([6.46, 2.51])  # over 1 m from everything: already roomy enough, it stays
+    assert np.linalg.norm(roomiest_near(inflated, allowed, in_open, 0.4, 0.35) - in_open) <= 0.04
