@@ -12,6 +12,13 @@ Training resolution: robot.yaml ``mapping.image_downscale`` is relative to each 
 only by what remains, ``max(1, round(frame_width * image_downscale / native_width))``. A ``downscale``
 argument overrides this with a fixed factor applied to the frames as given.
 
+Trainer backlog: a keyframe whose seeding (a render of the map) finds the trainer's lock busy waits
+in its inbox, and the training thread seeds the backlog before its next step (see
+:mod:`mapping.splat.trainer`). At most ``SEED_BACKLOG_RIGS`` captures' keyframes wait: with
+``realtime`` (a live robot) a training view that arrives beyond that is tracked but not trained, so
+the capture thread never waits (the next view is admitted once the backlog shrinks); without it (a
+recording) :meth:`Mapper.add_frames` waits, so every training view trains.
+
 Pose for other threads (navigation, the skill): :meth:`Mapper.base_pose` is the last tracked base pose,
 corrected by the backend's latest optimization of the newest keyframe, composed with the wheel motion
 since that frame; it is O(1) under a small lock. :meth:`Mapper.gaussians` copies the Gaussians under the
@@ -41,6 +48,12 @@ from mapping.splat.trainer import Trainer, TrainerConfig, downscale_frame
 from mapping.tracking import Tracker, TrackResult, ViewGate
 from mapping.tracking_log import TrackRecord, write_tracking_csv
 
+# Captures whose keyframes may wait to be seeded (see the module docstring). Seeding takes ~0.25 s per
+# view at the 300k cap on a 2-core CPU, so the training thread's sync of a full backlog of three
+# cameras' views holds its lock ~2 s; an unbounded one (session 16: ~150 views) held a verification
+# query up for a minute.
+SEED_BACKLOG_RIGS = 3
+
 
 @dataclass(frozen=True)
 class MapperEvent:
@@ -58,7 +71,8 @@ class MapperStats:
     """Counts so far: captures given, tracker-accepted captures, backend keyframes, trainer keyframes,
     Gaussians, training steps, loop closures (accepted, and rejected by the pose graph's gate), bundle
     adjustments, the tracker's lost / rejected reasons, new segments, relocalizations and wheel slips,
-    seconds spent in tracking, and the PSNR (dB) of the last training step (None before one)."""
+    seconds spent in tracking, the PSNR (dB) of the last training step (None before one), and the
+    training views not trained because the trainer's seeding backlog was full (``realtime`` only)."""
 
     frames: int = 0
     tracked: int = 0
@@ -76,6 +90,7 @@ class MapperStats:
     rejected: dict[str, int] = field(default_factory=dict)
     tracking_s: float = 0.0
     last_step_psnr: float | None = None
+    backlog_skipped: int = 0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -89,6 +104,8 @@ class Mapper:
     bundle_adjustment: run the backend's periodic and final global BA (False: the --no-ba baseline).
     language: train the language field with the splat (:mod:`mapping.language.trainer`; its crop
     pyramids come from each keyframe's frame as given), with ``encoder`` (default: robot.yaml's).
+    realtime: captures come from a live robot: never wait for the trainer's seeding backlog, skip
+    training views instead (see the module docstring).
     """
 
     def __init__(
@@ -101,6 +118,7 @@ class Mapper:
         bundle_adjustment: bool = True,
         language: bool = True,
         encoder: Encoder | None = None,
+        realtime: bool = False,
     ) -> None:
         names = list(cfg.camera_names) if cameras is None else list(cameras)
         unknown = [n for n in names if n not in cfg.camera_names]
@@ -111,6 +129,8 @@ class Mapper:
         self.cfg = cfg
         self.cameras = names
         self.downscale = downscale
+        self.realtime = realtime
+        self._backlog_skipped = 0
         self.tracker = Tracker(cfg)
         self.backend = Backend(cfg, bundle_adjustment=bundle_adjustment)
         # The mapper downscales per camera itself (cameras differ in native size), so the trainer doesn't.
@@ -174,6 +194,13 @@ class Mapper:
         # The tracker makes extra keyframes as tracking references (retries, PnP, new segments: most
         # frames of a fast turn); training on each would add views faster than the trainer can seed
         # them without adding information.
+        backlog = SEED_BACKLOG_RIGS * len(self.cameras)
+        if self.realtime and self.trainer.pending_keyframes >= backlog:
+            self._backlog_skipped += 1  # before the gate: the next view is compared with the last trained
+            self._trainer_ids[kf] = {}
+            return MapperEvent(result, kf, {})
+        while not self.realtime and self.trainer.running and self.trainer.pending_keyframes >= backlog:
+            time.sleep(0.005)
         if not self._training_gate.admit(*view):
             self._trainer_ids[kf] = {}
             return MapperEvent(result, kf, {})
@@ -291,6 +318,7 @@ class Mapper:
             rejected=dict(t.rejected),
             tracking_s=self._tracking_s,
             last_step_psnr=None if self.trainer.last_result is None else self.trainer.last_result.psnr,
+            backlog_skipped=self._backlog_skipped,
         )
 
     def save(self, path: Path | str) -> Path:

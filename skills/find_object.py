@@ -49,8 +49,8 @@ from nav.coverage import coverage_gain
 from nav.follower import PathFollower, rotate_in_place
 from nav.frontier import find_frontiers
 from nav.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
-from nav.planner import densify, plan_path
-from nav.standoff import floor_lookout, standoff_goal, unseen_standoff_poses
+from nav.planner import centre_path, densify, plan_path
+from nav.standoff import floor_lookout, roomiest_near, standoff_goal, unseen_standoff_poses
 
 if TYPE_CHECKING:
     from mapping.language.query import Candidate
@@ -174,7 +174,10 @@ class FindObjectSettings:
     approach_attempts: standoff goals tried per approach when the one chosen becomes occupied or
     unreachable on the way (the map near the object improves as the robot comes closer).
     grid_wait_s: how long to wait for the world model's first pose (first tracked frame) at the start.
-    verify_frames: fresh captures to integrate after the torso moved, before verifying.
+    verify_frames: fresh captures to integrate after the torso moved, before verifying;
+    frame_wait_s: how long to wait for them before HARDWARE_FAULT (the capture thread seeds the
+    keyframes it adds when the trainer is free, as back-pressure, and stalled up to 17 s in grocery
+    missions: at 10 s two robots that stood 0.60 and 0.83 m from their object, facing it, failed).
     verify_depth_tolerance_m: how far in front of the object an observed depth may be before the
     object counts as occluded in the front view.
     reapproach_m / max_reapproaches: when the verify re-query moves the object by more than
@@ -210,6 +213,9 @@ class FindObjectSettings:
     band_look_reserve_s / band_look_range_m: that look is from a free cell up to
     ``band_look_range_m`` beyond the cameras' blind ring (``navigation.blind_radius_m``), with a scan
     there, if at least ``band_look_reserve_s`` of the run is left.
+    stop_shift_m: an exploration stop moves up to this far to the reachable cell with the most room
+    (up to ``navigation.path_centring_m`` inside the inflated free space): chosen for what they see,
+    stops lay at the inflation's edge, and scans there left the base against grocery shelves.
     crop_wait_s: after an exploration stop's scan, how long to wait for the scan's keyframes' crop
     pyramids before the one query there (the field's share after the first wait is small on a CPU,
     while a stop's waits were half its time: stops are what find small objects).
@@ -233,6 +239,7 @@ class FindObjectSettings:
     torso_timeout_s: float = 15.0
     grid_wait_s: float = 20.0
     verify_frames: int = 3
+    frame_wait_s: float = 30.0
     verify_depth_tolerance_m: float = 0.25
     verify_torso_candidates: int = 9
     reapproach_m: float = 0.3
@@ -250,6 +257,7 @@ class FindObjectSettings:
     train_wait_s: float = 120.0
     requery_s: float = 15.0
     crop_wait_s: float = 15.0
+    stop_shift_m: float = 0.4
     closer_min_m: float = 0.15
     band_look_reserve_s: float = 120.0
     band_look_range_m: float = 0.8
@@ -585,12 +593,12 @@ class _Run:
                 # the most unseen surface within recognition range (a frontier's or a viewpoint's).
                 self.check()
                 raw, inflated = self.world.occupancy(fresh=True)  # one grid build serves all candidates
+                reachable = self._reachable(inflated)
                 options = {"candidate": self._next_lookout(inflated)}
                 if options["candidate"] is None:
                     gain = coverage_gain(
                         raw, np.array(self.scanned_from, float), range_m=self.s.look_range_m
                     ) * raw.resolution**2  # fmt: skip
-                    reachable = self._reachable(inflated)
                     options = {
                         "frontier": self._next_frontier(raw, inflated, reachable, gain),
                         "viewpoint": self._next_viewpoint(inflated, reachable, gain),
@@ -600,6 +608,10 @@ class _Run:
                     break
                 kind = max(options, key=lambda k: options[k][2])
                 goal_xy, look_xy, value = options[kind]
+                goal_xy = roomiest_near(
+                    inflated, reachable, goal_xy, self.s.stop_shift_m,
+                    self.cfg.navigation.path_centring_m,
+                )  # fmt: skip
                 what = f"a closer look at a candidate (score {value:.2f})" if kind == "candidate" else kind
                 where = f"({goal_xy[0]:.2f}, {goal_xy[1]:.2f})"
                 self.enter("scan", f"exploring {what} {self.stops + 1} at {where}")
@@ -1214,7 +1226,9 @@ class _Run:
             n = self.s.verify_torso_candidates
             torso_height = best_torso_height(self.cfg, self.skill.camera, pose, point, n)
         self._move_torso(torso_height)
-        if not self.world.wait_for_frames(self.s.verify_frames, timeout_s=min(10.0, self.remaining_s())):
+        if not self.world.wait_for_frames(
+            self.s.verify_frames, timeout_s=min(self.s.frame_wait_s, self.remaining_s())
+        ):
             self.check()
             raise _Stop(ErrorCode.HARDWARE_FAULT, "no fresh camera frames for verification")
         self.check()
@@ -1328,7 +1342,7 @@ def drive_to(
             return DriveOutcome(
                 code, f"planning to ({goal[0]:.2f}, {goal[1]:.2f}): {res.message or res.error}", path
             )
-        path = res.path
+        path = centre_path(plannable, res.path, world.cfg.navigation.path_centring_m)
         left = t_end - time.monotonic()
         if left <= 0:
             return DriveOutcome(ErrorCode.TIMEOUT, "timed out before driving", path)

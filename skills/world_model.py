@@ -136,7 +136,7 @@ class WorldModel:
         self.rig = rig
         self.settings = settings or WorldModelSettings()
         self._capture_hz = self.settings.capture_hz  # lowered while standing still for training
-        self.mapper = Mapper(cfg, workdir, encoder=encoder)
+        self.mapper = Mapper(cfg, workdir, encoder=encoder, realtime=True)
         self.mapper.trainer.duty_cycle = self.settings.train_duty
         assert self.mapper.language is not None  # the Mapper trains the language field by default
         self.language: LanguageTrainer = self.mapper.language
@@ -457,7 +457,10 @@ class WorldModel:
         return self.mapper.save(path)
 
     def close(self) -> None:
-        """Stop everything, including the crop-pyramid worker; the world model cannot restart after."""
-        while self._users:
-            self.stop()
-        self.language.stop()
+        """Stop everything, including the crop-pyramid worker (also when stopping re-raises a thread's
+        error); the world model cannot restart after."""
+        try:
+            while self._users:
+                self.stop()
+        finally:
+            self.language.stop()

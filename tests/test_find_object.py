@@ -427,6 +427,9 @@ def test_paths_keep_a_margin_beyond_the_footprint_where_there_is_room(cfg):
     nav, radius = cfg.navigation, cfg.base.footprint_radius_m
     assert nav.path_clearance_m > 0
     assert _clearance_to(s.skill.last_path, wall) >= radius + nav.path_clearance_m - 0.05
+    # ... and is then pushed further out, toward the middle of the free space (path_centring_m).
+    assert nav.path_centring_m > 0  # (0.62 m measured; 0.44 without the push)
+    assert _clearance_to(s.skill.last_path, wall) >= cfg.inflation_radius_m + nav.path_centring_m - 0.15
 
 
 def test_a_gap_too_narrow_for_the_margin_is_still_driven_through(cfg):
@@ -646,6 +649,17 @@ def test_world_model_fault_is_hardware_fault(cfg):
     r = s.run()
     assert r.error_code is ErrorCode.HARDWARE_FAULT
     assert "heartbeat" in r.message
+
+
+def test_no_fresh_frames_at_verification_is_hardware_fault_after_a_patient_wait(cfg):
+    s = Setup(cfg)
+    s.world.frames_available = False  # the cameras (or the capture thread) stopped delivering
+    r = s.run()
+    assert r.error_code is ErrorCode.HARDWARE_FAULT and "no fresh camera frames" in r.message, r.message
+    check_stopped(s.base)
+    # It waited as long as the settings allow (the run has more time left than that): the capture
+    # thread seeds its keyframes itself and was seen stalling 17 s in grocery missions.
+    assert s.world.frame_waits and s.world.frame_waits[-1] == FindObjectSettings().frame_wait_s >= 20.0
 
 
 def test_no_pose_is_hardware_fault(cfg):
@@ -1123,7 +1137,7 @@ def test_world_model_maps_online_and_serves_the_skill(robot_cfg, tmp_path):
         free = (raw.data != OCCUPIED).astype(np.uint8)
         away = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * raw.resolution
         rim = (raw.data == FREE) & (away > robot_cfg.base.footprint_radius_m + 1e-3)
-        rim &= away < robot_cfg.inflation_radius_m - 1e-3
+        rim &= away <= robot_cfg.inflation_radius_m + 1e-6  # along a straight wall: the 7th cell only
         assert rim.any() and (inflated.data[rim] == OCCUPIED).all()
         q = world.query("red")
         assert q.query == "red" and (q.found is False or q.point is not None)
@@ -1142,7 +1156,7 @@ def test_world_model_maps_online_and_serves_the_skill(robot_cfg, tmp_path):
         world.stop()
         assert world.running  # the first user still holds it
     finally:
-        world.stop()
+        world.close()
         base.close()
     assert not world.running
     assert torch.get_num_threads() == threads_before
@@ -1185,7 +1199,7 @@ def test_world_model_tracks_captures_that_arrive_late(robot_cfg, tmp_path):
         yaw, true_yaw = world.base_pose()[2], base.planar()[2]
         assert abs(math.remainder(yaw - true_yaw, math.tau)) < 0.05, (yaw, true_yaw)
     finally:
-        world.stop()
+        world.close()
         base.close()
 
 
@@ -1206,7 +1220,7 @@ def test_world_model_surfaces_a_capture_fault(robot_cfg, tmp_path):
             world.check()
     finally:
         with pytest.raises(DriveFault):
-            world.stop()
+            world.close()  # the crop-pyramid worker stops too
         base.close()
 
 
@@ -1240,7 +1254,7 @@ def test_world_model_answers_queries_with_the_still_robots_threads(robot_cfg, tm
         assert seen == [world.settings.still_torch_threads] * 3
         assert torch.get_num_threads() == moving
     finally:
-        world.stop()
+        world.close()
         base.close()
 
 

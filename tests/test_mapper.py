@@ -9,6 +9,7 @@ import csv
 import json
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -18,6 +19,7 @@ import pytest
 from hardware.bag import read_bag
 from hardware.interfaces import CameraFrame, Odometry, RigFrames
 from mapping import cli as map_cli
+from mapping import mapper as mapper_module
 from mapping.map_io import load_map
 from mapping.mapper import Mapper
 from mapping.tracking.keyframes import rotation_deg
@@ -48,7 +50,8 @@ def mapped(bag, robot_cfg, tmp_path_factory):
             events.append(mapper.add_frames(rec))
     # A loaded recorder can read the same wheel reading twice (same stamp): counted, nothing else.
     assert set(mapper.stats().rejected) <= {"odometry_stamp_not_increasing"}
-    return mapper, events, rigs
+    yield mapper, events, rigs
+    mapper.language.stop()  # its crop-pyramid worker would go on embedding through later tests
 
 
 def test_keyframes_reach_trainer_with_tracker_poses(mapped):
@@ -212,6 +215,7 @@ def test_training_size_follows_image_downscale(robot_cfg, tmp_path, downscale, w
     mapper = Mapper(robot_cfg, tmp_path, cameras=["front"], downscale=downscale)
     event = mapper.add_frames(_native_rig(robot_cfg, 1.0))
     kf = mapper.trainer.store.keyframes[event.trainer_keyframes["front"]]
+    mapper.language.stop()
     assert kf.width == width
     assert kf.K[0, 0] == pytest.approx(446.9 * width / 848)
 
@@ -225,6 +229,7 @@ def test_bad_arguments_are_named(robot_cfg, tmp_path):
     rig = _native_rig(robot_cfg, 1.0)
     assert mapper.add_frames(rig) is not None
     assert mapper.add_frames(rig) is None  # same stamp again: the tracker rejects it
+    mapper.language.stop()
     assert mapper.stats().rejected == {"stamp_not_increasing": 1}
 
 
@@ -369,3 +374,59 @@ def test_map_build_from_a_live_scene(tmp_path, capsys):
     assert summary["source"] == "scene kitchen" and summary["n_frames"] >= 4
     assert summary["n_keyframes"] >= 1 and set(summary["rejected"]) <= {"odometry_stamp_not_increasing"}
     assert len(load_map(out, tmp_path / "loaded").store) == summary["n_trainer_keyframes"]
+
+
+def _replay_with_the_trainer_lock_held(mapper: Mapper, bag: Path, release_after_s: float) -> float:
+    """Replay ``bag`` with training started while another thread holds the trainer's lock (a long
+    step) for ``release_after_s``; returns the replay's seconds."""
+    held, release = threading.Event(), threading.Event()
+
+    def long_step() -> None:
+        with mapper.trainer.lock:
+            held.set()
+            release.wait(release_after_s)
+
+    holder = threading.Thread(target=long_step)
+    mapper.start_training()
+    holder.start()
+    held.wait(5.0)
+    t0 = time.monotonic()
+    try:
+        for rec in read_bag(bag):
+            if isinstance(rec, Odometry):
+                mapper.add_odometry(rec)
+            elif isinstance(rec, RigFrames):
+                mapper.add_frames(rec)
+                assert mapper.trainer.pending_keyframes <= len(CAMERAS)  # one capture's views at most
+        return time.monotonic() - t0
+    finally:
+        release.set()
+        holder.join()
+        mapper.stop_training()
+
+
+def test_a_live_mapper_skips_training_views_while_the_seeding_backlog_is_full(
+    bag, robot_cfg, tmp_path, monkeypatch
+):
+    monkeypatch.setattr(mapper_module, "SEED_BACKLOG_RIGS", 1)
+    live = Mapper(robot_cfg, tmp_path / "live", cameras=CAMERAS, language=False, realtime=True)
+    replay_s = _replay_with_the_trainer_lock_held(live, bag, release_after_s=60.0)
+    s = live.stats()
+    # Every capture was tracked at once; only the first keyframe's views wait, the others were skipped.
+    assert replay_s < 30.0 and s.frames == s.tracked and s.keyframes >= 3
+    assert s.backlog_skipped == s.keyframes - 1 and s.trainer_keyframes == len(CAMERAS)
+    assert live.trainer.pending_keyframes == 0  # stop() seeded the backlog
+
+
+def test_a_recording_replay_waits_for_the_seeding_backlog_and_trains_every_view(
+    bag, robot_cfg, tmp_path, monkeypatch
+):
+    monkeypatch.setattr(mapper_module, "SEED_BACKLOG_RIGS", 1)
+    replay = Mapper(robot_cfg, tmp_path / "replay", cameras=CAMERAS, language=False)
+    replay_s = _replay_with_the_trainer_lock_held(replay, bag, release_after_s=2.0)
+    s = replay.stats()
+    assert replay_s >= 1.5 and s.backlog_skipped == 0
+    assert s.trainer_keyframes == len(CAMERAS) * sum(
+        1 for ids in replay.trainer_keyframe_ids().values() if ids
+    )
+    assert s.trainer_keyframes > len(CAMERAS)

@@ -306,6 +306,26 @@ def test_keyframes_and_poses_never_wait_for_a_training_step(tmp_path):
     assert kf2 in trainer.store.keyframes and len(trainer.model) == n0 + 400
 
 
+def test_the_caller_seeds_only_its_own_keyframe_and_a_backlog_waits_for_the_trainer(tmp_path):
+    # Seeding a whole backlog on the capture thread held a grocery robot's captures up 10-15 s.
+    trainer = make_trainer(tmp_path, n_views=1)
+    n0 = len(trainer.model)
+    with trainer.lock:  # a long step: two keyframes arrive meanwhile (from another thread, as the
+        # capture thread's would: the lock is re-entrant)
+        t = threading.Thread(
+            target=lambda: [trainer.add_keyframe(*wall_view(*p)[:2], K, wall_view(*p)[2]) for p in POSES[1:3]]
+        )
+        t.start()
+        t.join()
+    assert trainer.pending_keyframes == 2 and len(trainer.model) == n0
+    trainer.update_keyframe_poses({0: wall_view(*POSES[0])[2]})  # the lock is free: poses seed nothing
+    assert trainer.pending_keyframes == 2 and {1, 2} <= set(trainer.store.keyframes)
+    trainer.add_keyframe(*wall_view(*POSES[3])[:2], K, wall_view(*POSES[3])[2])
+    assert trainer.pending_keyframes == 2 and len(trainer.model) == n0 + 200  # one seeded here
+    trainer.sync()
+    assert trainer.pending_keyframes == 0 and len(trainer.model) == n0 + 600
+
+
 def test_paused_holds_the_background_loop_until_the_last_caller_leaves(tmp_path):
     trainer = make_trainer(tmp_path, n_views=1, densify_from=10**6)
     trainer.start()

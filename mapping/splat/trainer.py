@@ -15,9 +15,12 @@ transparent Gaussians, so the map keeps growing into what the robot sees for the
 Neither call waits for a training step: when the lock is busy (a step takes seconds at 300k Gaussians
 on a CPU), the keyframe (already on disk, its id assigned) or the poses wait in an inbox that the
 background loop applies before its next step (within 10 ms while paused), or :meth:`Trainer.sync`
-/ :meth:`Trainer.stop`; when the lock is free they are applied at once, on the caller's thread. (The
-online mapper calls both from its capture thread: waiting there for steps held the robot's captures
-to about 1 Hz while it drove, so consecutive frames lay 0.4 m and tens of degrees apart.)
+/ :meth:`Trainer.stop`; when the lock is free they are applied at once, on the caller's thread, which
+then seeds at most the one keyframe it brought (the oldest waiting): a backlog is seeded by the
+training thread. (The online mapper calls both from its capture thread: waiting there for steps held
+the robot's captures to about 1 Hz while it drove, so consecutive frames lay 0.4 m and tens of
+degrees apart; seeding a whole backlog there held them up 10-15 s while a grocery scan turned, and
+verification twice found no fresh frame.)
 """
 
 from __future__ import annotations
@@ -248,6 +251,8 @@ class Trainer:
         self._inbox_lock = threading.Lock()
         self._inbox_keyframes: list[tuple[Keyframe, np.ndarray, np.ndarray]] = []
         self._inbox_poses: dict[int, np.ndarray] = {}
+        # Registered keyframes not seeded yet, oldest first (under ``lock``); a step seeds them all.
+        self._unseeded: list[tuple[Keyframe, np.ndarray, np.ndarray]] = []
 
     def add_co_trainer(self, fn: Callable[[Trainer], object], every: int) -> None:
         """Call ``fn(self)`` under the lock after every ``every``-th background step (language field)."""
@@ -278,33 +283,42 @@ class Trainer:
         kf = self.store.write(kf_id, rgb, depth, K, np.asarray(T_world_cam, float))  # disk I/O unlocked
         with self._inbox_lock:
             self._inbox_keyframes.append((kf, rgb, depth))
-        self._try_apply_inbox()
+        self._try_apply_inbox(seed_limit=1)
         return kf_id
 
-    def _try_apply_inbox(self) -> None:
-        """Apply the inbox now if the lock is free; otherwise the lock's holder or the next step will.
-        Seeding (a render of the map) stays on the caller's thread when it can: that is the online
-        mapper's back-pressure (with all seeding moved to the training thread, a dining mission
-        integrated 2x the captures and keyframes, its crop-pyramid queue grew to 104 keyframes and
-        its queries took 17 s)."""
+    def _try_apply_inbox(self, seed_limit: int) -> None:
+        """Apply the inbox now if the lock is free, seeding at most ``seed_limit`` keyframes here;
+        otherwise the lock's holder or the next step will. Seeding its own keyframe (a render of the
+        map) on the caller's thread is the online mapper's back-pressure (with all seeding moved to
+        the training thread, a dining mission integrated 2x the captures and keyframes, its
+        crop-pyramid queue grew to 104 keyframes and its queries took 17 s)."""
         if self.lock.acquire(blocking=False):
             try:
-                self._apply_inbox()
+                self._apply_inbox(seed_limit)
             finally:
                 self.lock.release()
 
-    def _apply_inbox(self) -> None:
-        """Register and seed the keyframes that waited, then set the poses that waited (caller holds
-        the lock)."""
+    @property
+    def pending_keyframes(self) -> int:
+        """Keyframes added but not seeded yet (in the inbox or registered and waiting)."""
+        with self._inbox_lock:
+            return len(self._inbox_keyframes) + len(self._unseeded)
+
+    def _apply_inbox(self, seed_limit: int | None = None) -> None:
+        """Register the keyframes that waited, set the poses that waited, then seed the oldest
+        ``seed_limit`` unseeded keyframes (None: all) at their current poses (caller holds the lock)."""
         with self._inbox_lock:  # registered at once: update_keyframe_poses must always know them
             keyframes, self._inbox_keyframes = self._inbox_keyframes, []
             poses, self._inbox_poses = self._inbox_poses, {}
             for kf, _, _ in keyframes:
                 self.store.register(kf)
-        for kf, rgb, depth in keyframes:
-            self._seed(kf, rgb, depth)
+            self._unseeded.extend(keyframes)
+            n = len(self._unseeded) if seed_limit is None else min(seed_limit, len(self._unseeded))
+            todo, self._unseeded = self._unseeded[:n], self._unseeded[n:]
         for kf_id, T in poses.items():
             self.store.keyframes[kf_id].T_world_cam = T
+        for kf, rgb, depth in todo:
+            self._seed(kf, rgb, depth)
 
     def sync(self) -> None:
         """Apply what waits in the inbox now (before reading the keyframes for a save or an evaluation:
@@ -367,7 +381,7 @@ class Trainer:
             if unknown:
                 raise KeyError(f"update_keyframe_poses: unknown keyframe ids {unknown}")
             self._inbox_poses.update(new)
-        self._try_apply_inbox()
+        self._try_apply_inbox(seed_limit=0)
 
     def sample_keyframe(self) -> int:
         """Draw a keyframe id: weight (1 + boost * exp(-age / window)) / sqrt(1 + steps trained)."""
@@ -525,7 +539,7 @@ class Trainer:
     def _run(self) -> None:
         try:
             while not self._stop.is_set():
-                if self._inbox_keyframes or self._inbox_poses:  # what arrived during the last turn
+                if self.pending_keyframes or self._inbox_poses:  # what arrived during the last turn
                     self.sync()
                 if len(self.model) == 0 or self._holds > 0:
                     self._stop.wait(0.01)
