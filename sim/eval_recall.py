@@ -79,13 +79,18 @@ def names_present(name: str, phrases: list[str]) -> bool:
     return any(words <= _stems(p) for p in phrases)
 
 
-def absent_objects(scene_name: str, present: list[str], n: int, rng: np.random.Generator) -> list[str]:
-    """``n`` names of other scenes' required objects that scene ``scene_name`` does not contain:
-    none :func:`names_present` in ``present`` (the scene's object names and descriptions)."""
+def absent_pool(scene_name: str, present: list[str]) -> list[str]:
+    """Other scenes' required object names that scene ``scene_name`` does not contain: none
+    :func:`names_present` in ``present`` (the scene's object names and descriptions), sorted."""
     from sim.scene import REQUIRED_OBJECTS
 
     others = {o for s, objs in REQUIRED_OBJECTS.items() if s != scene_name for o in objs}
-    pool = sorted(o for o in others if not names_present(o, present))
+    return sorted(o for o in others if not names_present(o, present))
+
+
+def absent_objects(scene_name: str, present: list[str], n: int, rng: np.random.Generator) -> list[str]:
+    """``n`` names drawn from :func:`absent_pool`."""
+    pool = absent_pool(scene_name, present)
     if len(pool) < n:
         raise ValueError(f"only {len(pool)} absent object names for scene {scene_name!r}, need {n}")
     return [pool[i] for i in rng.choice(len(pool), n, replace=False)]

@@ -32,6 +32,7 @@ from mapping.language.encoders.base import Encoder
 from mapping.language.pyramid import embed_pyramid
 from mapping.language.relevancy import relevancy_from_dots
 from sim.crops import MIN_OBJECT_PIXELS, object_centres, random_views
+from sim.eval_recall import absent_pool
 from sim.ground_truth import boxes_2d
 from sim.scene import REQUIRED_OBJECTS, Scene
 from sim.world import SimWorld
@@ -80,8 +81,9 @@ def evaluate_views(
     """Render ``n_views`` random views of ``scene`` and score their crop pyramids (module docstring)."""
     cp = robot.language.crop_pyramid
     names = list(REQUIRED_OBJECTS[scene.name])
-    present = {o.name for o in scene.objects}
-    foreign = sorted({n for other in REQUIRED_OBJECTS.values() for n in other} - present)
+    # The absent names of `legs eval recall`: none that names something here ("water bottle" where
+    # there is "bottled water"), judged on the objects' names and descriptions alike.
+    foreign = absent_pool(scene.name, [p for o in scene.objects for p in (o.name, *o.descriptions)])
     q = torch.from_numpy(np.asarray(encoder.encode_text(names + foreign), np.float32))  # (Q + F, D)
     neg = torch.from_numpy(np.asarray(encoder.encode_text(list(robot.language.negatives)), np.float32))
     index = {o.name: i for i, o in enumerate(scene.objects)}
