@@ -14,8 +14,13 @@ lint: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
+# The skill and behaviour tests drive fake robots in real time: sleep-bound (~0.1 core each), so four
+# run at once (340 -> 100 s). The rest runs one test at a time: hardware timing tests (heartbeats,
+# watchdogs) must not share the two cores with other tests.
+REALTIME_TESTS := tests/test_find_object.py tests/test_behaviors.py
 test: lint
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 4 $(REALTIME_TESTS)
+	$(BIN)/python -m pytest $(addprefix --ignore=,$(REALTIME_TESTS))
 
 demo: setup
 	rm -rf demo_out  # regenerated each run
