@@ -12,6 +12,7 @@ import torch
 from mapping import map_io
 from mapping.splat.losses import depth_loss, photometric_loss, psnr, ssim
 from mapping.splat.model import GaussianModel, eval_sh, rgb_to_sh_dc
+from mapping.splat.rasterize import rasterize
 from mapping.splat.seeding import seed_from_depth, seed_weights
 from mapping.splat.trainer import Trainer, TrainerConfig
 
@@ -172,10 +173,15 @@ def test_at_the_cap_seeds_replace_the_most_transparent_gaussians(tmp_path):
     assert len(trainer.model) == 300
     means = trainer.model.means.detach()
     assert len(trainer._grad_sum) == len(trainer._grad_count) == 300
-    # The 200 seeds are the last rows; 120 transparent + the 80 least opaque of the rest made room.
-    kept = means[:100]
-    assert (trainer.model.opacities.detach()[:100] > 0.5).all()
-    assert torch.isin(kept, opaque).all(dim=1).all()
+    # The 200 seeds took the rows of the 120 transparent + the 80 least opaque of the rest; the other
+    # 100 are untouched, their Adam moments too; the seeds' moments and densify statistics start at 0.
+    opacity = trainer.model.opacities.detach()
+    fresh = torch.isclose(opacity, torch.tensor(trainer.config.initial_opacity))
+    assert int(fresh.sum()) == 200 and (opacity[~fresh] > 0.5).all()
+    assert torch.isin(means[~fresh], opaque).all(dim=1).all()
+    state = trainer.model.optimizer.state[trainer.model.params["means"]]
+    assert not state["exp_avg"][fresh].any() and state["exp_avg"][~fresh].any()
+    assert not trainer._grad_count[fresh].any()
     trainer.step()  # still consistent
 
 
@@ -198,6 +204,44 @@ def test_trainer_seeds_a_new_view_where_the_map_does_not_explain_it(tmp_path):
 
 
 # Training -----------------------------------------------------------------------------------------
+def test_a_render_over_the_frustum_candidates_equals_one_over_every_gaussian(tmp_path):
+    # The trainer renders only the Gaussians that may reach the view; those behind the camera and off
+    # to the side must change nothing: same image, same gradients, none for the others.
+    trainer = make_trainer(tmp_path, n_views=2)
+    m = trainer.model
+    m.active_sh_degree = 3
+    with torch.no_grad():
+        m.params["sh_rest"].normal_(0.0, 0.1)
+    n_seen = len(m)
+    behind = m.new_rows(torch.tensor([[0.0, 0.0, -1.0], [5.0, 0.0, 2.0]]), torch.full((2,), 0.05),
+                        torch.rand(2, 3), 0.9)  # fmt: skip
+    m.append(behind)
+    trainer.reset_densify_stats()
+    rgb, _, T = wall_view(0.1, 0.0)
+    gt = torch.from_numpy(rgb).float() / 255.0
+
+    out, ids = trainer.render_rows(T, K, W, H)
+    assert set(ids.tolist()) <= set(range(n_seen)) and len(ids) > 0.9 * n_seen  # the two are left out
+    photometric_loss(out.features, gt, 0.2).backward()
+    mine = {name: t.grad.clone() for name, t in m.params.items()}
+    m.optimizer.zero_grad(set_to_none=True)
+
+    Tt, Kt = torch.as_tensor(T, dtype=torch.float32), torch.as_tensor(K, dtype=torch.float32)
+    every = m.render_inputs(Tt[:3, 3], torch.arange(len(m)))
+    ref = rasterize(*every, torch.linalg.inv(Tt), Kt, W, H, max_per_tile=trainer.config.max_per_tile)
+    photometric_loss(ref.features, gt, 0.2).backward()
+    assert torch.allclose(out.features, ref.features, atol=1e-6)
+    assert torch.allclose(out.depth, ref.depth, atol=1e-5)
+    for name, t in m.params.items():
+        assert torch.allclose(mine[name], t.grad, atol=1e-7), name
+        assert not mine[name][n_seen:].any(), name
+    # densify statistics land on the right rows
+    trainer._accumulate(out, ids, W, H)
+    assert (
+        trainer._grad_count[ids[out.meta.radii > 0]].eq(1).all() and trainer._grad_count[n_seen:].eq(0).all()
+    )
+
+
 def test_training_raises_psnr_and_densify_runs(tmp_path):
     trainer = make_trainer(tmp_path, densify_every=50, densify_from=50)
     before, n0 = trainer.evaluate_psnr(), len(trainer.model)

@@ -165,14 +165,23 @@ class GaussianModel:
         """(N,) opacities in (0, 1)."""
         return torch.sigmoid(self.params["raw_opacities"])
 
-    def sh(self) -> torch.Tensor:
-        """(N, K, 3) all SH coefficients (dc first)."""
-        return torch.cat([self.params["sh_dc"][:, None], self.params["sh_rest"]], dim=1)
+    def render_inputs(
+        self, cam_center: torch.Tensor, ids: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Activated rows ``ids`` (K,) int64 for a render from camera centre ``cam_center`` (3,) world:
+        means (K, 3), unit wxyz quats (K, 4), scales (K, 3), opacities (K,) and RGB (K, 3) at
+        ``active_sh_degree``. Differentiable; only those rows get gradients.
 
-    def colors(self, cam_center: torch.Tensor) -> torch.Tensor:
-        """(N, 3) RGB seen from camera centre ``cam_center`` (3,) world, at ``active_sh_degree``."""
-        dirs = torch.nn.functional.normalize(self.means - cam_center[None], dim=-1)
-        return torch.clamp(eval_sh(self.active_sh_degree, self.sh(), dirs) + 0.5, min=0.0)
+        Rows first, then activations and SH: a view sees a tenth of a 300k-Gaussian room, and
+        colouring all of them was most of a CPU training step."""
+        p = self.params
+        means = p["means"][ids]
+        k = num_sh_coeffs(self.active_sh_degree)
+        sh = torch.cat([p["sh_dc"][ids][:, None], p["sh_rest"][ids, : k - 1]], dim=1)
+        dirs = torch.nn.functional.normalize(means - cam_center[None], dim=-1)
+        rgb = torch.clamp(eval_sh(self.active_sh_degree, sh, dirs) + 0.5, min=0.0)
+        quats = torch.nn.functional.normalize(p["quats"][ids], dim=-1)
+        return means, quats, torch.exp(p["log_scales"][ids]), torch.sigmoid(p["raw_opacities"][ids]), rgb
 
     def new_rows(
         self, means: torch.Tensor, scales: torch.Tensor, rgb: torch.Tensor, opacity: float
@@ -219,6 +228,22 @@ class GaussianModel:
                 torch.cat([self.params[name].detach(), value]),
                 lambda s, v=value: torch.cat([s, torch.zeros_like(v)]),
             )
+
+    @torch.no_grad()
+    def overwrite(self, ids: torch.Tensor, rows: dict[str, torch.Tensor]) -> None:
+        """Replace Gaussians ``ids`` (M,) int64, distinct, in place by raw ``rows`` (as :meth:`append`,
+        same M) and zero their Adam moments: O(M), where removing rows and appending new ones copied
+        every parameter and moment (a quarter second per seeded view at 300k Gaussians)."""
+        for name in PARAM_NAMES:
+            p = self.params[name]
+            value = rows[name].to(p.dtype)
+            if value.shape != (len(ids), *p.shape[1:]):
+                raise ValueError(f"{name} rows must have shape ({len(ids)}, {tuple(p.shape[1:])})")
+            p[ids] = value
+            state = self.optimizer.state.get(p)
+            if state:
+                state["exp_avg"][ids] = 0.0
+                state["exp_avg_sq"][ids] = 0.0
 
     def keep(self, mask: torch.Tensor) -> None:
         """Keep only the Gaussians where ``mask`` (N,) bool is true."""

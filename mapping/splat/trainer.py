@@ -40,7 +40,7 @@ import torch
 
 from mapping.splat.losses import depth_loss, photometric_loss, psnr
 from mapping.splat.model import GaussianModel, inverse_sigmoid
-from mapping.splat.projection import quat_to_rotmat
+from mapping.splat.projection import frustum_candidates, quat_to_rotmat
 from mapping.splat.rasterize import RasterOutput, rasterize
 from mapping.splat.seeding import seed_from_depth, seed_weights
 
@@ -327,8 +327,10 @@ class Trainer:
             self._apply_inbox()
 
     def _seed(self, kf: Keyframe, rgb: np.ndarray, depth: np.ndarray) -> int:
-        """Seed up to ``seeds_per_keyframe`` Gaussians where the map explains ``kf`` worst; at the cap
-        they replace the most transparent ones (:meth:`_make_room`). Returns the number seeded."""
+        """Seed up to ``seeds_per_keyframe`` Gaussians where the map explains ``kf`` worst. Past the cap
+        they take the rows of the most transparent ones: a map that stopped growing at the cap left
+        everything seen afterwards unmapped (a kitchen mission's last 852 of 1,452 keyframes seeded
+        nothing, and its occupancy grid never saw that floor). Returns the number seeded."""
         n = min(self.config.seeds_per_keyframe, self.config.max_gaussians)
         weights = None
         if len(self.model) > 0:
@@ -347,26 +349,21 @@ class Trainer:
                 depth, rgb, full(out.alpha), full(out.depth), full(out.features.clamp(0, 1))
             )
         seeds = seed_from_depth(rgb, depth, kf.K, kf.T_world_cam, n, self._rng, weights)
-        self._make_room(len(seeds.points))
         rows = self.model.new_rows(
             torch.from_numpy(seeds.points), torch.from_numpy(seeds.scales), torch.from_numpy(seeds.rgb),
             self.config.initial_opacity,
         )  # fmt: skip
-        self.model.append(rows)
-        self._grow_densify_stats(len(seeds.points))
-        return len(seeds.points)
-
-    def _make_room(self, n: int) -> None:
-        """Remove the lowest-opacity Gaussians so that ``n`` more stay within ``max_gaussians``. A map
-        that stopped growing at the cap left everything seen afterwards unmapped: a kitchen mission's
-        last 852 of 1,452 keyframes seeded nothing, and its occupancy grid never saw that floor."""
-        over = len(self.model) + n - self.config.max_gaussians
-        if over <= 0:
-            return
-        keep = torch.ones(len(self.model), dtype=torch.bool)
-        keep[torch.topk(self.model.opacities.detach(), over, largest=False).indices] = False
-        self.model.keep(keep)
-        self._grad_sum, self._grad_count = self._grad_sum[keep], self._grad_count[keep]
+        m = len(seeds.points)
+        over = max(0, len(self.model) + m - self.config.max_gaussians)
+        if over:
+            ids = torch.topk(self.model.opacities.detach(), over, largest=False).indices
+            self.model.overwrite(ids, {name: r[:over] for name, r in rows.items()})
+            self._grad_sum[ids] = 0.0
+            self._grad_count[ids] = 0.0
+        if m > over:
+            self.model.append({name: r[over:] for name, r in rows.items()})
+            self._grow_densify_stats(m - over)
+        return m
 
     def update_keyframe_poses(self, poses: dict[int, np.ndarray]) -> None:
         """Replace keyframe poses (camera-to-world 4x4), e.g. after bundle adjustment; all or none.
@@ -395,13 +392,25 @@ class Trainer:
 
     # Rendering and training ----------------------------------------------------------------------
     def render(self, T_world_cam: np.ndarray, K: np.ndarray, width: int, height: int) -> RasterOutput:
-        """Render the map from camera-to-world pose T_world_cam (4, 4) with intrinsics K (3, 3)."""
+        """Render the map from camera-to-world pose T_world_cam (4, 4) with intrinsics K (3, 3).
+        ``meta.means2d`` and ``meta.radii`` have a row per Gaussian of :meth:`render_rows`."""
+        return self.render_rows(T_world_cam, K, width, height)[0]
+
+    def render_rows(
+        self, T_world_cam: np.ndarray, K: np.ndarray, width: int, height: int
+    ) -> tuple[RasterOutput, torch.Tensor]:
+        """:meth:`render` and the ids (M,) int64 of the Gaussians rasterized, the frustum's candidates
+        (:func:`frustum_candidates`: the others would be culled). Only those are activated and
+        coloured: at 300k Gaussians a view sees a tenth, and a training step's forward and backward
+        took 1.0 s over all of them, 0.2 s over the candidates (1 thread)."""
         T = torch.as_tensor(T_world_cam, dtype=torch.float32)
-        m = self.model
-        return rasterize(
-            m.means, m.quats, m.scales, m.opacities, m.colors(T[:3, 3]), torch.linalg.inv(T),
-            torch.as_tensor(K, dtype=torch.float32), width, height, max_per_tile=self.config.max_per_tile,
+        viewmat, Kt, m = torch.linalg.inv(T), torch.as_tensor(K, dtype=torch.float32), self.model
+        with torch.no_grad():
+            ids = frustum_candidates(m.means, m.scales, m.opacities, viewmat, Kt, width, height)
+        out = rasterize(
+            *m.render_inputs(T[:3, 3], ids), viewmat, Kt, width, height, max_per_tile=self.config.max_per_tile
         )  # fmt: skip
+        return out, ids
 
     def step(self) -> StepResult:
         """One optimisation step on a sampled keyframe (densify/prune when the schedule says so)."""
@@ -415,12 +424,12 @@ class Trainer:
             gt_depth = torch.from_numpy(depth_np)
             c = self.config
             self.model.active_sh_degree = min(c.max_sh_degree, self.step_count // c.sh_degree_every)
-            out = self.render(kf.T_world_cam, kf.K, kf.width, kf.height)
+            out, ids = self.render_rows(kf.T_world_cam, kf.K, kf.width, kf.height)
             loss = photometric_loss(out.features, gt, c.lambda_dssim)
             if c.depth_weight > 0:
                 loss = loss + c.depth_weight * depth_loss(out.depth, gt_depth)
             loss.backward()
-            self._accumulate(out, kf.width, kf.height)
+            self._accumulate(out, ids, kf.width, kf.height)
             self.model.optimizer.step()
             self.model.optimizer.zero_grad(set_to_none=True)
             self.model.normalize_quats()
@@ -458,14 +467,15 @@ class Trainer:
         self._grad_sum = torch.cat([self._grad_sum, torch.zeros(m)])
         self._grad_count = torch.cat([self._grad_count, torch.zeros(m)])
 
-    def _accumulate(self, out: RasterOutput, width: int, height: int) -> None:
+    def _accumulate(self, out: RasterOutput, ids: torch.Tensor, width: int, height: int) -> None:
+        """Add the view-space gradient norms of ``out`` (rows: Gaussians ``ids``) to the densify stats."""
         g = out.meta.means2d.grad
         if g is None:
             return
         vis = out.meta.radii > 0
         ndc = g[vis] * torch.tensor([width / 2.0, height / 2.0])
-        self._grad_sum[vis] += ndc.norm(dim=-1)
-        self._grad_count[vis] += 1
+        self._grad_sum[ids[vis]] += ndc.norm(dim=-1)
+        self._grad_count[ids[vis]] += 1
 
     @torch.no_grad()
     def densify_and_prune(self) -> tuple[int, int]:
