@@ -48,10 +48,10 @@ from mapping.splat.trainer import Trainer, TrainerConfig, downscale_frame
 from mapping.tracking import Tracker, TrackResult, ViewGate
 from mapping.tracking_log import TrackRecord, write_tracking_csv
 
-# Captures whose keyframes may wait to be seeded (see the module docstring). Seeding takes ~0.25 s per
-# view at the 300k cap on a 2-core CPU, so the training thread's sync of a full backlog of three
-# cameras' views holds its lock ~2 s; an unbounded one (session 16: ~150 views) held a verification
-# query up for a minute.
+# Captures whose keyframes may wait to be seeded (see the module docstring). Seeding took 0.55-0.75 s per
+# view at the 300k cap on a 2-core CPU in session 28 (50-70 ms since session 29), so a full backlog
+# of three cameras' views held the training thread's lock ~7 s; an unbounded one (session 16: ~150
+# views) held a verification query up for a minute.
 SEED_BACKLOG_RIGS = 3
 
 
