@@ -93,10 +93,15 @@ class OccupancyGrid:
 
     def values_at(self, xy: np.ndarray) -> np.ndarray:
         """xy (..., 2) -> (...) int8 cell values; points outside the grid read as unknown."""
+        return self.lookup(self.data, xy, UNKNOWN)
+
+    def lookup(self, field: np.ndarray, xy: np.ndarray, outside: float | int = 0) -> np.ndarray:
+        """Values of ``field`` (H, W), a per-cell array of this grid, at points xy (..., 2): (...) of
+        ``field``'s dtype, ``outside`` for points off the grid."""
         rc = self.world_to_cell(xy)
         inside = self.in_bounds(rc)
-        out = np.full(rc.shape[:-1], UNKNOWN, np.int8)
-        out[inside] = self.data[rc[inside][:, 0], rc[inside][:, 1]]
+        out = np.full(rc.shape[:-1], outside, field.dtype)
+        out[inside] = field[rc[inside][:, 0], rc[inside][:, 1]]
         return out
 
     def clearance(self) -> np.ndarray:

@@ -242,7 +242,7 @@ def centre_path(
     clear = grid.clearance()
     gy, gx = np.gradient(clear)
     dense = densify(path, step_m)
-    on_free = lookup_cells(grid, ok, dense) > 0
+    on_free = grid.lookup(ok, dense)
     if not on_free.any():
         return path
     first = int(np.argmax(on_free))
@@ -252,26 +252,16 @@ def centre_path(
     cap = 0.5 * grid.resolution  # largest push per iteration: a rough distance field stays stable
     for _ in range(iterations):
         p = pts[1:-1].copy()
-        c = lookup_cells(grid, clear, p)
-        g = np.stack([lookup_cells(grid, gx, p), lookup_cells(grid, gy, p)], axis=1)
+        c = grid.lookup(clear, p)
+        g = np.stack([grid.lookup(gx, p), grid.lookup(gy, p)], axis=1)
         norm = np.linalg.norm(g, axis=1, keepdims=True)
         uphill = np.where(norm > 1e-9, g / np.maximum(norm, 1e-9), 0.0)
         push = uphill * np.clip(target_m - c, 0.0, cap)[:, None]
         smooth = 0.5 * (0.5 * (pts[:-2] + pts[2:]) - p)  # halfway to the neighbours' midpoint
         new = p + push + smooth
-        free = lookup_cells(grid, ok, new) > 0
-        accept = free & (lookup_cells(grid, clear, new) >= np.minimum(c, target_m) - 1e-9)
+        free = grid.lookup(ok, new)
+        accept = free & (grid.lookup(clear, new) >= np.minimum(c, target_m) - 1e-9)
         if not accept.any():
             break
         pts[1:-1][accept] = new[accept]
     return np.vstack([escape, pts]) if path_clear(grid, ok, pts) else path
-
-
-def lookup_cells(grid: OccupancyGrid, field: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """Values of ``field`` (H, W), a per-cell array of ``grid``, at points xy (N, 2): (N,) float,
-    0 outside the grid."""
-    rc = grid.world_to_cell(xy)
-    inside = grid.in_bounds(rc)
-    out = np.zeros(len(xy))
-    out[inside] = field[rc[inside, 0], rc[inside, 1]]
-    return out
