@@ -47,8 +47,11 @@ class WorldModelSettings:
     """capture_hz: rig capture rate; train_duty: share of wall time the training thread may compute
     (it sleeps in between), in (0, 1]; torch_threads: intra-op threads while started (restored on
     stop); grid_period_s: how often the background thread refreshes the occupancy grids;
-    language_max_age_s: how stale the cached language map may get; crop_evidence: queries also read
-    the keyframes' crop embeddings directly (:mod:`mapping.language.crop_evidence`);
+    language_refresh_steps: the language map's per-Gaussian cache is rebuilt once the field has trained
+    this many steps since the last build (its answer changes only as it trains; a rebuild over 300k
+    Gaussians costs a standing robot 8-20 s, and the crop evidence is current at every query);
+    crop_evidence: queries also read the keyframes' crop embeddings directly
+    (:mod:`mapping.language.crop_evidence`);
     trail_spacing_m: spacing of the recorded robot positions (free space for the grid);
     odometry_hz: how often wheel odometry is fed to the tracker, apart from the captures (a capture
     that arrived before it was read, as over ROS 2, needs readings around its stamp to interpolate);
@@ -65,7 +68,7 @@ class WorldModelSettings:
     train_duty: float = 0.5
     torch_threads: int = 1
     grid_period_s: float = 1.0
-    language_max_age_s: float = 5.0
+    language_refresh_steps: int = 50
     crop_evidence: bool = True
     trail_spacing_m: float = 0.05
     odometry_hz: float = 20.0
@@ -85,6 +88,10 @@ class WorldModelSettings:
             )
         if self.torch_threads < 1:
             raise ValueError(f"WorldModelSettings.torch_threads must be >= 1, got {self.torch_threads}")
+        if self.language_refresh_steps < 1:
+            raise ValueError(
+                f"WorldModelSettings.language_refresh_steps must be >= 1, got {self.language_refresh_steps}"
+            )
 
 
 @dataclass(frozen=True)
@@ -140,7 +147,7 @@ class WorldModel:
         self.mapper.trainer.duty_cycle = self.settings.train_duty
         assert self.mapper.language is not None  # the Mapper trains the language field by default
         self.language: LanguageTrainer = self.mapper.language
-        self._lmap: tuple[float, LanguageMap] | None = None
+        self._lmap: tuple[int, LanguageMap] | None = None  # (field steps at the build, the map)
         self._lmap_lock = threading.Lock()
         self._evidence = (
             CropEvidence(self.language.encoder, list(cfg.language.negatives))
@@ -376,23 +383,26 @@ class WorldModel:
             return True
 
     def language_map(self) -> LanguageMap | None:
-        """The query structure over the current Gaussians and field (rebuilt when older than
-        ``language_max_age_s``); None before the field has trained or while the map is empty."""
+        """The query structure over the Gaussians and field (rebuilt once the field has trained
+        ``language_refresh_steps`` steps since the last build); None before the field has trained or
+        while the map is empty."""
         with self._lmap_lock:
-            now = time.monotonic()
-            if self._lmap is not None and now - self._lmap[0] < self.settings.language_max_age_s:
-                return self._lmap[1]
             with self.language.lock:  # a consistent copy; the cache is built outside the lock
-                field = None if self.language.field is None else copy.deepcopy(self.language.field)
+                steps = self.language.step_count
+                if self._lmap is not None and steps - self._lmap[0] < self.settings.language_refresh_steps:
+                    return self._lmap[1]
+                if self.language.field is None:
+                    return None
+                field = copy.deepcopy(self.language.field)
             snap = self.mapper.gaussians()
-            if field is None or len(snap.means) == 0:
+            if len(snap.means) == 0:
                 return None
             if self._lmap is None:
                 lmap = LanguageMap(snap, field, self.language.encoder, self.cfg.language)
             else:
                 lmap = self._lmap[1]
                 lmap.refresh(snap, field)
-            self._lmap = (now, lmap)
+            self._lmap = (steps, lmap)
             return lmap
 
     def query(self, text: str) -> QueryResult:

@@ -1395,3 +1395,54 @@ def test_nearest_free_ring_keeps_apart_from_the_places_to_avoid():
     other = nearest_free_ring(grid, target, robot, 1.0, avoid=[near], apart_m=1.0)
     assert abs(np.linalg.norm(other) - 1.0) <= 0.3 + 1e-9 and np.linalg.norm(other - near) >= 1.0
     assert nearest_free_ring(grid, target, robot, 1.0, avoid=[target], apart_m=2.0) is None
+
+
+def test_world_model_rebuilds_the_query_cache_only_as_the_field_trains(robot_cfg, tmp_path, monkeypatch):
+    # A 5 s maximum age rebuilt the per-Gaussian cache at nearly every query: 8-20 s each on grocery
+    # mission maps (the robot standing, training paused) for a field a few steps older.
+    from language_standin import StandInEncoder
+
+    from mapping.language.field import FieldConfig, HashGridConfig, LanguageField
+    from mapping.language.query import LanguageMap
+    from mapping.splat.model import GaussianSnapshot
+    from skills.world_model import WorldModel, WorldModelSettings
+
+    builds: list[int] = []
+    refresh = LanguageMap.refresh
+
+    def counted(self, snap, field_):
+        builds.append(len(snap.means))
+        refresh(self, snap, field_)
+
+    monkeypatch.setattr(LanguageMap, "refresh", counted)
+    means = np.random.default_rng(0).uniform(-1, 1, (200, 3)).astype(np.float32)
+
+    def snapshot(n: int) -> GaussianSnapshot:
+        quats = np.tile(np.float32([1, 0, 0, 0]), (n, 1))
+        ones = np.ones((n, 3), np.float32)
+        return GaussianSnapshot(means[:n], 0.03 * ones, quats, np.full(n, 0.9, np.float32), 0.5 * ones)
+
+    base = FakeBase(robot_cfg, (0.0, 0.0, 0.0))
+    torso = FakeTorso(robot_cfg)
+    encoder = StandInEncoder()
+    world = WorldModel(
+        robot_cfg, base, torso, RoomRig(robot_cfg, base, torso), tmp_path,
+        settings=WorldModelSettings(language_refresh_steps=10), encoder=encoder,
+    )  # fmt: skip
+    try:
+        sizes = iter([100, 150, 200])
+        world.mapper.gaussians = lambda: snapshot(next(sizes))
+        assert world.language_map() is None  # no field trained yet
+        small = FieldConfig(grids=(HashGridConfig(4, 4, 16, 12, 2),), hidden_width=16)
+        world.language.field = LanguageField(encoder.dim, np.full(3, -1.0), np.ones(3), small)
+        world.language.step_count = 3
+        first = world.language_map()
+        assert builds == [100] and len(first) == 100
+        world.language.step_count = 12  # 9 steps since the build: the cached map answers
+        assert world.language_map() is first and builds == [100]
+        world.language.step_count = 13  # 10 steps: rebuilt over the map's current Gaussians
+        assert world.language_map() is first and builds == [100, 150] and len(first) == 150
+        assert world.language_map() is first and builds == [100, 150]
+    finally:
+        world.close()
+        base.close()
