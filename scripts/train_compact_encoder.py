@@ -295,6 +295,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--max-distance", type=float, default=5.0, help="aimed views look at their object from 0.8 m to this"
     )
+    ap.add_argument(
+        "--see-queried",
+        type=int,
+        default=0,
+        help="re-aim a view aimed at a queried object up to this many times until the object shows "
+        "(sim/crops.py random_views; 0: the bundled v3's data)",
+    )
     ap.add_argument("--epochs", type=int, default=40)
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--lr", type=float, default=3e-3)
@@ -373,6 +380,7 @@ def main(argv: list[str] | None = None) -> int:
                     heldout_fraction=args.heldout,
                     max_distance_m=args.max_distance,
                     view_offset=i * args.views,
+                    see_queried=args.see_queried,
                     progress=lambda k, s=scene.name: log(f"  {s}: {k}/{args.views} views"),
                 )  # fmt: skip
             )

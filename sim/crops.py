@@ -318,32 +318,51 @@ def random_views(
     n_views: int,
     rng: np.random.Generator,
     max_distance_m: float,
+    *,
+    see_queried: int = 0,
 ) -> Iterator[RandomView]:
     """Render up to ``n_views`` random views of ``world``'s scene (see the module docstring: aimed at
     a queried object half the time, at any object 35 %, unaimed 15 %; random camera, torso height,
     light intensity and tint), at the mapper's image size. Views whose pose finds no free spot are
-    skipped (their index too). The lights are restored afterwards."""
+    skipped (their index too). With ``see_queried`` > 0 a view aimed at a queried object is re-aimed
+    up to that many times until the object covers at least ``MIN_OBJECT_PIXELS`` pixels (an item on
+    a store shelf or in a cooler is hidden from most bearings: the egg carton showed in 2 of 200
+    grocery views). The lights are restored afterwards."""
     scene = world.scene
     queried = [scene.object(n) for n in REQUIRED_OBJECTS.get(scene.name, [])]
+    index = {o.name: i for i, o in enumerate(scene.objects)}
     s = robot.mapping.image_downscale
     light0 = world.model.light_diffuse.copy()
     try:
         for k in range(n_views):
             cam = robot.cameras[int(rng.integers(len(robot.cameras)))]
             r = rng.random()
+            aim = None
             if r < 0.85:
                 pool = queried if (queried and r < 0.5) else scene.objects
-                target = np.asarray(pool[int(rng.integers(len(pool)))].pos[:2])
-            else:
-                target = None
-            if not _aim_pose(world, robot, target, cam.name, rng, max_distance_m):
-                continue
-            world.set_torso_height(rng.uniform(robot.torso.min_height_m, robot.torso.max_height_m))
-            tint = rng.uniform(0.55, 1.45) * (1 + rng.normal(0, 0.08, 3))
-            world.model.light_diffuse[:] = np.clip(light0 * tint, 0, 1)
-            yield RandomView(k, cam, world.render(cam.name, cam.resolution[0] // s, cam.resolution[1] // s))
+                aim = pool[int(rng.integers(len(pool)))]
+            target = None if aim is None else np.asarray(aim.pos[:2])
+            tries = 1 + (see_queried if aim is not None and r < 0.5 and queried else 0)
+            render = None
+            for _ in range(tries):
+                if not _aim_pose(world, robot, target, cam.name, rng, max_distance_m):
+                    continue
+                world.set_torso_height(rng.uniform(robot.torso.min_height_m, robot.torso.max_height_m))
+                tint = rng.uniform(0.55, 1.45) * (1 + rng.normal(0, 0.08, 3))
+                world.model.light_diffuse[:] = np.clip(light0 * tint, 0, 1)
+                render = world.render(cam.name, cam.resolution[0] // s, cam.resolution[1] // s)
+                if tries == 1 or _shows(render.seg, index[aim.name]):
+                    break
+            if render is not None:
+                yield RandomView(k, cam, render)
     finally:
         world.model.light_diffuse[:] = light0
+
+
+def _shows(seg: np.ndarray, obj: int) -> bool:
+    """Does object index ``obj`` cover at least ``MIN_OBJECT_PIXELS`` pixels of ``seg`` (a crop anchor,
+    as :func:`sim.ground_truth.boxes_2d` counts)?"""
+    return int(np.count_nonzero(seg == obj)) >= MIN_OBJECT_PIXELS
 
 
 def object_centres(scene: Scene) -> np.ndarray:
@@ -367,6 +386,7 @@ def render_crops(
     max_objects: int = 6,
     max_distance_m: float = 3.2,
     view_offset: int = 0,
+    see_queried: int = 0,
     progress: Callable[[int], None] | None = None,
 ) -> CropSet:
     """Render ``n_views`` random views of ``scene`` and cut labelled crops (see the module docstring).
@@ -381,7 +401,7 @@ def render_crops(
     centres = object_centres(scene)
     n_train = int(round(n_views * (1 - heldout_fraction)))
     with SimWorld(scene, robot) as world:
-        for view in random_views(world, robot, n_views, rng, max_distance_m):
+        for view in random_views(world, robot, n_views, rng, max_distance_m, see_queried=see_queried):
             out = view.render
             reg = _regions(scene, out.depth, view.camera.intrinsics.matrix(1 / s), out.T_world_cam)
             c, lab, gen, obj = sampler.sample(

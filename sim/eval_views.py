@@ -76,9 +76,11 @@ def evaluate_views(
     seed: int,
     max_distance_m: float = 5.0,
     min_relevancy: float = 0.5,
+    see_queried: int = 0,
     progress: Callable[[int], None] | None = None,
 ) -> list[ViewResult]:
-    """Render ``n_views`` random views of ``scene`` and score their crop pyramids (module docstring)."""
+    """Render ``n_views`` random views of ``scene`` and score their crop pyramids (module docstring);
+    ``see_queried``: see :func:`sim.crops.random_views`."""
     cp = robot.language.crop_pyramid
     names = list(REQUIRED_OBJECTS[scene.name])
     # The absent names of `legs eval recall`: none that names something here ("water bottle" where
@@ -90,7 +92,8 @@ def evaluate_views(
     centres = object_centres(scene)
     out: list[ViewResult] = []
     with SimWorld(scene, robot) as world:
-        for view in random_views(world, robot, n_views, np.random.default_rng(seed), max_distance_m):
+        rng = np.random.default_rng(seed)
+        for view in random_views(world, robot, n_views, rng, max_distance_m, see_queried=see_queried):
             r = view.render
             pyr = embed_pyramid(r.rgb, encoder, cp.n_scales, cp.min_scale, cp.max_scale)
             u, v, side, emb = [], [], [], []

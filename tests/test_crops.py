@@ -30,3 +30,24 @@ def test_a_crowded_view_keeps_the_queried_objects() -> None:
         kept = {o for o, g in zip(objects, generic, strict=True) if not g}
         assert set(queried) <= kept, f"seed {seed}: kept {sorted(kept)}"
         assert len(kept) <= 3
+
+
+def test_views_aimed_at_queried_objects_can_be_made_to_see_them() -> None:
+    """Grocery items sit on shelves and in coolers, hidden from most bearings: the egg carton showed in
+    2 of 200 views aimed at random. ``see_queried`` re-aims until the aimed object shows."""
+    from hardware.config import load_robot_config
+    from sim.crops import MIN_OBJECT_PIXELS, random_views
+    from sim.world import SimWorld
+
+    robot = load_robot_config()
+    scene = load_scene("grocery")
+    queried = [i for i, o in enumerate(scene.objects) if o.name in REQUIRED_OBJECTS["grocery"]]
+    shown = {}
+    for see in (0, 10):
+        with SimWorld(scene, robot) as world:
+            views = list(random_views(world, robot, 40, np.random.default_rng(3), 5.0, see_queried=see))
+        counts = [np.bincount(v.render.seg[v.render.seg >= 0], minlength=len(scene.objects)) for v in views]
+        shown[see] = sum(int((c[queried] >= MIN_OBJECT_PIXELS).any()) for c in counts)
+        assert len(views) == 40
+    # Half the views are aimed at a queried object: re-aimed, nearly all of those show one.
+    assert shown[10] >= 0.65 * 40 and shown[10] > shown[0], shown
