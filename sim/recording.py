@@ -8,6 +8,7 @@ Both bags are closed properly on any exit, so an interrupted recording keeps wha
 
 from __future__ import annotations
 
+import gc
 import json
 import sys
 import time
@@ -95,6 +96,10 @@ def record(
         BagWriter(out / "bag", distortion) as bag,
         BagWriter(out / "ground_truth") as gt,
     ):
+        # The start-up heap out of the cyclic collector, as in sim/remote.py: the drivers' threads run
+        # in this process, and two full collections of 223 and 269 ms, 95 s into the grocery
+        # traversal, missed the drives' 220 ms RPDO deadline (every grocery recording ended there).
+        gc.freeze()
 
         def on_tick(t: float) -> None:
             odo = robot.base.odometry()
@@ -155,6 +160,7 @@ def record(
             summary.reason = "interrupted"
         finally:
             summary.duration_s = time.monotonic() - t_start
+            gc.unfreeze()
     summary.render_ms_mean = 1000.0 * float(np.mean(render_s)) if render_s else 0.0
     (out / "summary.json").write_text(json.dumps(asdict(summary), indent=2))
     return summary

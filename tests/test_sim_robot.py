@@ -141,6 +141,22 @@ def test_demo_records_a_bag_with_truth_kept_apart(tmp_path):
     assert summary["odometry_distance_m"] == pytest.approx(summary["true_distance_m"], rel=0.05)
 
 
+def test_record_keeps_the_start_up_heap_out_of_the_collector(tmp_path, robot_cfg):
+    # The drivers' threads share the recorder's process: two full collections of 223 and 269 ms, 95 s
+    # into the grocery traversal, missed the drives' 220 ms RPDO deadline on every grocery recording.
+    import gc
+
+    from sim.recording import record
+
+    frozen: list[int] = []
+    summary = record(
+        load_scene("kitchen"), robot_cfg, tmp_path / "rec", max_duration_s=1.5,
+        on_capture=lambda frames, truth: frozen.append(gc.get_freeze_count()), log=lambda line: None,
+    )  # fmt: skip
+    assert summary.captures >= 1 and frozen and min(frozen) > 0
+    assert gc.get_freeze_count() == 0  # handed back to the collector after the recording
+
+
 def test_record_refuses_to_overwrite_and_rejects_unknown_names(tmp_path):
     (tmp_path / "old").mkdir()
     (tmp_path / "old" / "keep.txt").write_text("earlier data")
