@@ -300,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
         type=int,
         default=0,
         help="re-aim a view aimed at a queried object up to this many times until the object shows "
-        "(sim/crops.py random_views; 0: the bundled v3's data)",
+        "(sim/crops.py random_views; 0: aim once, as for the bundled v3)",
     )
     ap.add_argument("--epochs", type=int, default=40)
     ap.add_argument("--batch", type=int, default=256)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import json
 import subprocess
 import sys
@@ -67,7 +68,11 @@ def test_a_failing_check_is_reported_and_everything_is_closed(capsys, robot_cfg,
 
     monkeypatch.setattr(selftest, "_check_square", broken_square)
     monkeypatch.setattr(selftest, "BASE_FAULTS", {"drive_fault": selftest.DriveFault})
-    checks = selftest.run_selftest(robot_cfg, sim=True, with_torso=False)
+    frozen: list[int] = []  # the start-up heap stays out of the collector while the drivers run
+    checks = selftest.run_selftest(
+        robot_cfg, sim=True, with_torso=False, progress=lambda c: frozen.append(gc.get_freeze_count())
+    )
+    assert frozen and min(frozen) > 0 and gc.get_freeze_count() == 0
     by_name = {c.name: c for c in checks}
     assert not by_name["base.square"].passed
     assert by_name["base.square"].detail == "RuntimeError: wheel fell off"
