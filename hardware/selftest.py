@@ -20,7 +20,6 @@ The simulator is imported only for ``sim=True``: the robot path never loads ``si
 
 from __future__ import annotations
 
-import gc
 import math
 import statistics
 import time
@@ -43,6 +42,7 @@ from hardware.errors import (
     SerialProtocolError,
     TorsoFault,
 )
+from hardware.gc_pauses import frozen_heap
 from hardware.interfaces import DriveState
 from hardware.serial_torso import SerialTorso
 
@@ -245,20 +245,15 @@ def run_selftest(
         if sim
         else _robot_rig(cfg, can_interface, can_channel, serial_port, with_torso)
     )
-    with rig_cm as rig:
-        # The drivers' threads share this process: a full collection of the start-up heap stopped them
-        # for 220-270 ms elsewhere (sim/recording.py), past the drives' 220 ms RPDO deadline, and a CI
-        # run's drive-fault check failed on such an RPDO timeout of the other drive.
-        gc.freeze()
-        try:
-            for check in rig.open_errors:
-                record(check)
-            if rig.base is not None and rig.probe is not None:
-                _base_checks(cfg, rig, square_side, sim, record)
-            if rig.torso is not None:
-                _torso_checks(cfg, rig, sim, record)
-        finally:
-            gc.unfreeze()
+    # The drivers' threads share this process (a CI run's drive-fault check failed on an RPDO timeout
+    # of the other drive, the pause class frozen_heap explains).
+    with rig_cm as rig, frozen_heap():
+        for check in rig.open_errors:
+            record(check)
+        if rig.base is not None and rig.probe is not None:
+            _base_checks(cfg, rig, square_side, sim, record)
+        if rig.torso is not None:
+            _torso_checks(cfg, rig, sim, record)
     return checks
 
 

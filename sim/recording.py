@@ -8,7 +8,6 @@ Both bags are closed properly on any exit, so an interrupted recording keeps wha
 
 from __future__ import annotations
 
-import gc
 import json
 import sys
 import time
@@ -23,6 +22,7 @@ from hardware.bag import BagWriter
 from hardware.config import RobotConfig
 from hardware.diff_drive import planar_pose
 from hardware.errors import HardwareFault
+from hardware.gc_pauses import frozen_heap
 from hardware.interfaces import RigFrames
 from sim.camera_rig import RigTruth
 from sim.robot import SimRobot
@@ -95,11 +95,10 @@ def record(
         SimRobot(scene, cfg, downscale=downscale) as robot,
         BagWriter(out / "bag", distortion) as bag,
         BagWriter(out / "ground_truth") as gt,
+        # The drivers' threads run in this process: two full collections of 223 and 269 ms, 95 s into
+        # the grocery traversal, ended every grocery recording on an RPDO-deadline fault.
+        frozen_heap(),
     ):
-        # The start-up heap out of the cyclic collector, as in sim/remote.py: the drivers' threads run
-        # in this process, and two full collections of 223 and 269 ms, 95 s into the grocery
-        # traversal, missed the drives' 220 ms RPDO deadline (every grocery recording ended there).
-        gc.freeze()
 
         def on_tick(t: float) -> None:
             odo = robot.base.odometry()
@@ -160,7 +159,6 @@ def record(
             summary.reason = "interrupted"
         finally:
             summary.duration_s = time.monotonic() - t_start
-            gc.unfreeze()
     summary.render_ms_mean = 1000.0 * float(np.mean(render_s)) if render_s else 0.0
     (out / "summary.json").write_text(json.dumps(asdict(summary), indent=2))
     return summary
